@@ -1,0 +1,385 @@
+"""Run configuration: TOML -> defaults merged -> validated -> frozen dataclasses.
+
+Every key slabsph understands is declared once, in :data:`SCHEMA`, with its default,
+type, allowed range, unit and meaning. :func:`load_config` parses a TOML file (or a
+dict), applies ``--set`` overrides, rejects unknown keys (suggesting the closest
+valid one), wrong types, out-of-range values and inconsistent combinations with a
+:class:`ConfigError` that names the key and the file, and returns a :class:`Config`
+of frozen per-section dataclasses. Physics code only ever sees the resolved values.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import math
+import os
+import sys
+from dataclasses import dataclass, field
+from typing import Any, Callable, Mapping
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
+
+class ConfigError(ValueError):
+    """A user error in a run configuration; the message names the key and the file."""
+
+
+@dataclass(frozen=True)
+class Param:
+    """Declaration of one configuration key."""
+
+    default: Any
+    kind: str  # "float", "int", "str", "bool", "floats" (list of float), "float3"
+    doc: str
+    unit: str = ""
+    choices: tuple = ()
+    min: float | None = None
+    max: float | None = None
+    min_exclusive: bool = False
+    required: bool = False
+
+
+def _p(default, kind, doc, unit="", **kw):
+    return Param(default, kind, doc, unit, **kw)
+
+
+#: The problems slabsph can set up; each has a section of its own below.
+PROBLEMS = ("sod", "soundwave")
+
+#: The one documented place for every key, its default, meaning and unit.
+SCHEMA: dict[str, dict[str, Param]] = {
+    "run": {
+        "problem": _p("sod", "str", "initial-condition problem to set up", choices=PROBLEMS),
+        "t_end": _p(None, "float", "end time of the run", "[t]", min=0.0, required=True),
+        "integrator": _p("leapfrog", "str",
+                         "time integrator: kick-drift-kick 'leapfrog' (2nd order) or the paper's 'euler'",
+                         choices=("leapfrog", "euler")),
+        "threads": _p(0, "int", "Numba threads (0 = all cores)", min=0),
+        "max_steps": _p(10_000_000, "int", "stop with an error after this many steps", min=1),
+        "seed": _p(12345, "int", "random seed for any random initial perturbation", min=0),
+    },
+    "output": {
+        "dir": _p(None, "str", "output directory (snapshots, time series, resolved config)",
+                  required=True),
+        "times": _p(None, "floats", "output times, strictly increasing, within [0, t_end]", "[t]",
+                    required=True),
+        "ev_every": _p(1, "int", "write a line of the .ev time series every this many steps", min=1),
+        "prefix": _p("snapshot", "str", "snapshot file name prefix (prefix_NNNN.h5)"),
+    },
+    "particles": {
+        "n_neutral": _p(None, "int", "number of neutral particles", min=2, required=True),
+        "n_ion": _p(0, "int", "number of ion particles (0: single-fluid run)", min=0),
+        "eta": _p(1.2, "float", "smoothing length factor, h = eta m / rho", min=0.8, max=3.0),
+        "h_tolerance": _p(1.0e-8, "float",
+                          "relative tolerance of the h-rho Newton iteration", min=1e-14, max=1e-2),
+        "h_max_iterations": _p(50, "int", "iteration cap of the h-rho solve", min=1),
+    },
+    "eos": {
+        "model": _p("gamma", "str",
+                    "equation of state: 'seed' (paper eqs. 18-19), 'gamma' (ideal gas), 'isothermal'",
+                    choices=("seed", "gamma", "isothermal")),
+        "gamma": _p(1.4, "float", "adiabatic index of the 'gamma' model", min=1.0, min_exclusive=True),
+        "sound_speed": _p(1.0, "float", "sound speed of the 'isothermal' model", "[v]",
+                          min=0.0, min_exclusive=True),
+        "X": _p(0.75, "float", "hydrogen mass fraction of the 'seed' gas", min=0.0, max=1.0),
+        "Y": _p(0.25, "float", "helium mass fraction of the 'seed' gas", min=0.0, max=1.0),
+    },
+    "viscosity": {
+        "switch": _p("cullen_dehnen", "str",
+                     "artificial-viscosity switch: 'cullen_dehnen' (2010), 'morris_monaghan' (1997), "
+                     "or 'constant' (the paper's alpha, beta)",
+                     choices=("cullen_dehnen", "morris_monaghan", "constant")),
+        "alpha": _p(1.0, "float", "linear coefficient (the maximum when a switch is used)", min=0.0),
+        "beta": _p(2.0, "float", "quadratic coefficient at alpha (scaled by alpha_i/alpha with a switch)",
+                   min=0.0),
+        "alpha_min": _p(0.0, "float", "floor of alpha with a switch", min=0.0, max=0.05),
+        "decay": _p(0.1, "float", "decay constant of the switch, tau = h / (decay c_s)",
+                    min=0.0, min_exclusive=True),
+        "softening": _p(0.01, "float", "epsilon of eq. 9 (mu_ab denominator r^2/h^2 + epsilon)",
+                        min=0.0, min_exclusive=True),
+    },
+    "timestep": {
+        "criteria": _p("physical", "str",
+                       "'physical' (signal speed, acceleration) or 'paper' (eq. 33)",
+                       choices=("physical", "paper")),
+        "courant": _p(0.3, "float", "Courant number C_cour of eq. 33", min=0.0, max=1.0,
+                      min_exclusive=True),
+        "dt_max": _p(math.inf, "float", "upper bound of the time step", "[t]", min=0.0,
+                     min_exclusive=True),
+    },
+    "boundary": {
+        "kind": _p("periodic", "str", "'periodic' or 'reflect' (mirror ghosts) at zmin and zmax",
+                   choices=("periodic", "reflect")),
+        "zmin": _p(-0.5, "float", "lower edge of the domain", "[l]"),
+        "zmax": _p(0.5, "float", "upper edge of the domain", "[l]"),
+    },
+    "sod": {
+        "left": _p([1.0, 0.0, 1.0], "float3", "left state (rho, v, p)", "code units"),
+        "right": _p([0.125, 0.0, 0.1], "float3", "right state (rho, v, p)", "code units"),
+        "z_interface": _p(0.0, "float", "initial position of the discontinuity", "[l]"),
+    },
+    "soundwave": {
+        "rho0": _p(1.0, "float", "background density", "[rho]", min=0.0, min_exclusive=True),
+        "p0": _p(0.6, "float", "background pressure", "code units", min=0.0, min_exclusive=True),
+        "amplitude": _p(1.0e-5, "float", "relative density amplitude of the wave", min=0.0, max=0.1),
+        "wavelengths": _p(1, "int", "number of wavelengths in the periodic box", min=1),
+    },
+}
+
+#: Sections that only apply when their problem is the active one.
+PROBLEM_SECTIONS = frozenset(PROBLEMS)
+
+
+def _section_class(name: str, params: Mapping[str, Param]):
+    fields = [(key, Any, field(default=None)) for key in params]
+    return dataclasses.make_dataclass(name.capitalize() + "Config", fields, frozen=True)
+
+
+_SECTION_CLASSES = {name: _section_class(name, params) for name, params in SCHEMA.items()}
+
+
+@dataclass(frozen=True)
+class Config:
+    """A validated run configuration. Section attributes are frozen dataclasses."""
+
+    run: Any
+    output: Any
+    particles: Any
+    eos: Any
+    viscosity: Any
+    timestep: Any
+    boundary: Any
+    problem: Any  # the active problem's section
+    source: str = "<dict>"
+
+    def to_dict(self) -> dict:
+        """The full resolved configuration as nested plain Python values."""
+        out = {}
+        for sec in SCHEMA:
+            if sec in PROBLEM_SECTIONS:
+                continue
+            out[sec] = dataclasses.asdict(getattr(self, sec))
+        out[self.run.problem] = dataclasses.asdict(self.problem)
+        return out
+
+    def replace(self, **sections_and_keys) -> "Config":
+        """Return a copy with ``section={key: value}`` overrides applied and re-validated."""
+        data = self.to_dict()
+        for sec, values in sections_and_keys.items():
+            data.setdefault(sec, {}).update(values)
+        return load_config(data, name=self.source)
+
+
+# --------------------------------------------------------------------------------------
+# parsing and validation
+# --------------------------------------------------------------------------------------
+
+def _suggest(word: str, options) -> str:
+    close = difflib.get_close_matches(word, list(options), n=1, cutoff=0.6)
+    return f" (did you mean '{close[0]}'?)" if close else ""
+
+
+def _fail(source: str, where: str, msg: str):
+    raise ConfigError(f"{source}: {where}: {msg}")
+
+
+def _coerce(value, p: Param, source: str, where: str):
+    kind = p.kind
+    if kind == "float":
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            _fail(source, where, f"expected a number, got {type(value).__name__} {value!r}")
+        value = float(value)
+        if math.isnan(value):
+            _fail(source, where, "NaN is not allowed")
+        return value
+    if kind == "int":
+        if isinstance(value, bool) or not isinstance(value, int):
+            if isinstance(value, float) and value.is_integer():
+                return int(value)
+            _fail(source, where, f"expected an integer, got {type(value).__name__} {value!r}")
+        return value
+    if kind == "str":
+        if not isinstance(value, str):
+            _fail(source, where, f"expected a string, got {type(value).__name__} {value!r}")
+        return value
+    if kind == "bool":
+        if not isinstance(value, bool):
+            _fail(source, where, f"expected true or false, got {value!r}")
+        return value
+    if kind in ("floats", "float3"):
+        if isinstance(value, (int, float)) and not isinstance(value, bool) and kind == "floats":
+            value = [value]
+        if not isinstance(value, (list, tuple)):
+            _fail(source, where, f"expected a list of numbers, got {type(value).__name__} {value!r}")
+        out = []
+        for k, x in enumerate(value):
+            if isinstance(x, bool) or not isinstance(x, (int, float)) or math.isnan(float(x)):
+                _fail(source, where, f"element {k} is not a number: {x!r}")
+            out.append(float(x))
+        if kind == "float3" and len(out) != 3:
+            _fail(source, where, f"expected 3 numbers, got {len(out)}")
+        return out
+    raise AssertionError(kind)  # pragma: no cover
+
+
+def _check_range(value, p: Param, source: str, where: str):
+    values = value if isinstance(value, list) else [value]
+    if p.choices and value not in p.choices:
+        _fail(source, where, f"{value!r} is not one of {', '.join(map(repr, p.choices))}"
+              + (_suggest(value, p.choices) if isinstance(value, str) else ""))
+    for v in values:
+        if not isinstance(v, (int, float)) or isinstance(v, bool):
+            continue
+        if p.min is not None and (v < p.min or (p.min_exclusive and v == p.min)):
+            rel = ">" if p.min_exclusive else ">="
+            _fail(source, where, f"{v!r} is out of range (must be {rel} {p.min})")
+        if p.max is not None and v > p.max:
+            _fail(source, where, f"{v!r} is out of range (must be <= {p.max})")
+
+
+def _cross_check(cfg: Config, source: str):
+    """Consistency between keys of different sections."""
+    times = cfg.output.times
+    if not times:
+        _fail(source, "[output] times", "needs at least one output time")
+    if any(b <= a for a, b in zip(times, times[1:])):
+        _fail(source, "[output] times", f"must be strictly increasing, got {times}")
+    if times[0] < 0.0 or times[-1] > cfg.run.t_end * (1 + 1e-12):
+        _fail(source, "[output] times",
+              f"must lie within [0, t_end = {cfg.run.t_end}], got {times[0]} .. {times[-1]}")
+    if cfg.boundary.zmax <= cfg.boundary.zmin:
+        _fail(source, "[boundary] zmax", f"must exceed zmin ({cfg.boundary.zmin}), got {cfg.boundary.zmax}")
+    if cfg.eos.model == "seed" and abs(cfg.eos.X + cfg.eos.Y - 1.0) > 1e-6:
+        _fail(source, "[eos] Y", f"X + Y must be 1, got X = {cfg.eos.X}, Y = {cfg.eos.Y}")
+    if cfg.run.problem == "sod":
+        zi = cfg.problem.z_interface
+        if not cfg.boundary.zmin < zi < cfg.boundary.zmax:
+            _fail(source, "[sod] z_interface", f"{zi} is outside the domain")
+        for side in ("left", "right"):
+            rho, _, p = getattr(cfg.problem, side)
+            if rho <= 0 or p <= 0:
+                _fail(source, f"[sod] {side}", "density and pressure must be positive")
+        if cfg.eos.model != "gamma":
+            _fail(source, "[eos] model", "the sod problem needs the 'gamma' equation of state")
+    if cfg.run.problem == "soundwave" and cfg.boundary.kind != "periodic":
+        _fail(source, "[boundary] kind", "the soundwave problem needs 'periodic' boundaries")
+    if cfg.particles.n_ion != 0:
+        _fail(source, "[particles] n_ion",
+              "ion particles need the two-fluid physics, which this build does not include yet")
+
+
+def parse_override(text: str) -> tuple[str, str, Any]:
+    """Parse ``section.key=value`` (value in TOML syntax; bare words are strings)."""
+    if "=" not in text:
+        raise ConfigError(f"--set {text!r}: expected section.key=value")
+    lhs, rhs = text.split("=", 1)
+    lhs = lhs.strip()
+    if lhs.count(".") != 1:
+        raise ConfigError(f"--set {text!r}: the key must be written section.key")
+    sec, key = (s.strip() for s in lhs.split("."))
+    try:
+        value = tomllib.loads(f"v = {rhs.strip()}")["v"]
+    except tomllib.TOMLDecodeError:
+        value = rhs.strip()
+    return sec, key, value
+
+
+def read_toml(path: str | os.PathLike) -> dict:
+    """Read a TOML file; a missing, unreadable or malformed file is a ConfigError."""
+    path = os.fspath(path)
+    try:
+        with open(path, "rb") as fh:
+            return tomllib.load(fh)
+    except FileNotFoundError:
+        raise ConfigError(f"{path}: no such config file") from None
+    except IsADirectoryError:
+        raise ConfigError(f"{path}: is a directory, not a config file") from None
+    except PermissionError:
+        raise ConfigError(f"{path}: cannot read the config file (permission denied)") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{path}: malformed TOML: {exc}") from None
+    except UnicodeDecodeError:
+        raise ConfigError(f"{path}: not a text file") from None
+
+
+def load_config(source: str | os.PathLike | Mapping, overrides: list[str] | tuple = (),
+                *, name: str | None = None) -> Config:
+    """Load, merge with defaults, validate and freeze a run configuration.
+
+    ``source`` is a TOML path or a dict of sections. ``overrides`` are ``section.key=value``
+    strings (the CLI's ``--set``). ``name`` labels the source in error messages.
+    Raises :class:`ConfigError` on any user error.
+    """
+    if isinstance(source, Mapping):
+        data = {k: dict(v) if isinstance(v, Mapping) else v for k, v in source.items()}
+        name = name or "<dict>"
+    else:
+        name = name or os.fspath(source)
+        data = read_toml(source)
+    for text in overrides:
+        sec, key, value = parse_override(text)
+        if sec in data and not isinstance(data[sec], dict):
+            raise ConfigError(f"{name}: --set {text}: '{sec}' is not a section")
+        data.setdefault(sec, {})[key] = value
+    return _validate(data, name)
+
+
+def _validate(data: dict, source: str) -> Config:
+    for sec, body in data.items():
+        if sec not in SCHEMA:
+            _fail(source, f"[{sec}]", "unknown section" + _suggest(sec, SCHEMA))
+        if not isinstance(body, dict):
+            _fail(source, f"{sec}", "expected a [section] table, got a value")
+    problem = data.get("run", {}).get("problem", SCHEMA["run"]["problem"].default)
+    resolved: dict[str, dict] = {}
+    for sec, params in SCHEMA.items():
+        body = data.get(sec, {})
+        if sec in PROBLEM_SECTIONS and sec != problem:
+            if body:
+                _fail(source, f"[{sec}]", f"this section belongs to problem '{sec}', "
+                      f"but [run] problem = '{problem}'")
+            continue
+        values = {}
+        for key, value in body.items():
+            if key not in params:
+                _fail(source, f"[{sec}] {key}", "unknown key" + _suggest(key, params))
+        for key, p in params.items():
+            where = f"[{sec}] {key}"
+            if key in body:
+                value = _coerce(body[key], p, source, where)
+                _check_range(value, p, source, where)
+            elif p.required:
+                _fail(source, where, "is required but missing")
+            else:
+                value = p.default
+            values[key] = value
+        resolved[sec] = values
+    sections = {sec: _SECTION_CLASSES[sec](**vals) for sec, vals in resolved.items()
+                if sec not in PROBLEM_SECTIONS}
+    cfg = Config(problem=_SECTION_CLASSES[problem](**resolved[problem]), source=source, **sections)
+    _cross_check(cfg, source)
+    return cfg
+
+
+def schema_markdown() -> str:
+    """The parameter reference (docs/parameters.md) generated from :data:`SCHEMA`."""
+    lines = ["# Run-configuration parameters", "",
+             "Generated from `slabsph.config.SCHEMA` (`python -m slabsph.config`).", ""]
+    for sec, params in SCHEMA.items():
+        title = f"[{sec}]" + ("  (only with `[run] problem = \"%s\"`)" % sec
+                              if sec in PROBLEM_SECTIONS else "")
+        lines += [f"## {title}", "", "| key | default | unit | meaning |", "|---|---|---|---|"]
+        for key, p in params.items():
+            default = "**required**" if p.required else f"`{p.default!r}`"
+            extra = f" One of {', '.join(p.choices)}." if p.choices else ""
+            lines.append(f"| `{key}` | {default} | {p.unit} | {p.doc}.{extra} |")
+        lines.append("")
+    return "\n".join(lines)
+
+
+if __name__ == "__main__":  # pragma: no cover
+    print(schema_markdown())

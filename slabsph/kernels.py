@@ -1,0 +1,72 @@
+"""The M4 cubic-spline kernel in one dimension (Monaghan & Lattanzio 1985).
+
+``W(r, h) = (2 / (3 h)) w(q)``, ``q = r / h``, support ``2 h``, with
+
+    w(q) = 1 - 3/2 q^2 + 3/4 q^3   for 0 <= q < 1
+           1/4 (2 - q)^3           for 1 <= q < 2
+           0                       otherwise.
+
+All functions are scalar Numba leaves used inside the pair loops; ``r >= 0``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+#: Kernel support radius in units of h.
+SUPPORT = 2.0
+#: 1D normalisation constant sigma of ``W = sigma / h * w(q)``.
+NORM_1D = 2.0 / 3.0
+
+
+@njit(cache=True, inline="always")
+def w_m4(r, h):
+    """Kernel value ``W(r, h)``."""
+    q = r / h
+    if q < 1.0:
+        w = 1.0 - 1.5 * q * q + 0.75 * q * q * q
+    elif q < 2.0:
+        t = 2.0 - q
+        w = 0.25 * t * t * t
+    else:
+        return 0.0
+    return NORM_1D / h * w
+
+
+@njit(cache=True, inline="always")
+def dwdr_m4(r, h):
+    """Radial derivative ``dW/dr (r, h)`` (<= 0). Multiply by ``sign(z_i - z_j)`` for ``dW_ij/dz_i``."""
+    q = r / h
+    if q < 1.0:
+        dw = -3.0 * q + 2.25 * q * q
+    elif q < 2.0:
+        t = 2.0 - q
+        dw = -0.75 * t * t
+    else:
+        return 0.0
+    return NORM_1D / (h * h) * dw
+
+
+@njit(cache=True, inline="always")
+def dwdh_m4(r, h):
+    """Derivative with respect to the smoothing length, ``dW/dh = -(W + r dW/dr) / h`` in 1D."""
+    q = r / h
+    if q < 1.0:
+        w = 1.0 - 1.5 * q * q + 0.75 * q * q * q
+        dw = -3.0 * q + 2.25 * q * q
+    elif q < 2.0:
+        t = 2.0 - q
+        w = 0.25 * t * t * t
+        dw = -0.75 * t * t
+    else:
+        return 0.0
+    return -NORM_1D / (h * h) * (w + q * dw)
+
+
+@njit(cache=True)
+def kernel_values(r, h, out_w, out_dw):
+    """Vectorised kernel and gradient for tests and plotting: fills ``out_w``, ``out_dw``."""
+    for k in range(r.shape[0]):
+        out_w[k] = w_m4(abs(r[k]), h)
+        out_dw[k] = np.sign(r[k]) * dwdr_m4(abs(r[k]), h)

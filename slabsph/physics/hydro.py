@@ -1,0 +1,221 @@
+"""Neutral-gas SPH: summation density with adaptive h, pressure force, viscosity, energy.
+
+All arrays are *extended*: the real particles, sorted by ``z``, occupy ``[first, last)``
+and ghost copies (periodic images or mirror images, built by :mod:`slabsph.boundary`)
+sit on either side. Kernels loop over the real particles and gather from the whole
+extended array; every particle gathers its own sums, so the ``prange`` loops have no
+write conflicts and give the same answer on any number of threads.
+
+Equations (SPEC section 3; paper section II):
+
+* density (3) with ``h = eta m / rho`` solved together with it by Newton iteration, and
+  the grad-h factor ``Omega_i = 1 + (h_i / rho_i) sum_j m_j dW_ij/dh`` (Price 2012, eqs.
+  (103)-(104) written for 1D);
+* momentum (12) in the conservative grad-h form (Price 2012, eq. 120) with Monaghan's
+  artificial viscosity, eqs. (8)-(9), and per-particle ``alpha`` from a switch;
+* energy ``du_i/dt = P_i / (Omega_i rho_i^2) sum_j m_j v_ij dW_ij(h_i)/dz
+  + 1/2 sum_j m_j Pi_ij v_ij dWbar_ij/dz`` (the neutral energy of SPEC section 3 without
+  the cooling source, which :mod:`slabsph.physics.cooling` adds).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit, prange
+
+from ..kernels import SUPPORT, dwdh_m4, dwdr_m4, w_m4
+
+
+@njit(cache=True)
+def _density_sum(i, z, m, h):
+    """Sum rho_i = sum_j m_j W(|z_i - z_j|, h) and d(rho_i)/dh over the sorted array."""
+    zi = z[i]
+    radius = SUPPORT * h
+    rho = m[i] * w_m4(0.0, h)
+    drho_dh = m[i] * dwdh_m4(0.0, h)
+    j = i - 1
+    while j >= 0 and zi - z[j] < radius:
+        r = zi - z[j]
+        rho += m[j] * w_m4(r, h)
+        drho_dh += m[j] * dwdh_m4(r, h)
+        j -= 1
+    j = i + 1
+    n = z.shape[0]
+    while j < n and z[j] - zi < radius:
+        r = z[j] - zi
+        rho += m[j] * w_m4(r, h)
+        drho_dh += m[j] * dwdh_m4(r, h)
+        j += 1
+    return rho, drho_dh
+
+
+@njit(cache=True, parallel=True)
+def density_h_kernel(z, m, v, h, first, last, eta, tol, max_iter,
+                     rho, omega, divv, n_iter):
+    """Solve ``rho_i = sum_j m_j W(z_ij, h_i)`` with ``h_i = eta m_i / rho_i`` (eq. 3).
+
+    ``h`` holds the initial guesses on entry and the solution on exit. Also returns the
+    grad-h factor ``omega`` and the velocity divergence
+    ``divv_i = -(1/(Omega_i rho_i)) sum_j m_j v_ij dW_ij(h_i)/dz_i`` (continuity eq. 15).
+    ``n_iter[i]`` is the number of Newton steps, or ``-1`` where the solve failed.
+    """
+    for i in prange(first, last):
+        hi = h[i]
+        mi = m[i]
+        it = 0
+        converged = False
+        while it < max_iter:
+            rho_s, drho_dh = _density_sum(i, z, m, hi)
+            f = rho_s - eta * mi / hi
+            fprime = drho_dh + eta * mi / (hi * hi)
+            hnew = hi - f / fprime if fprime > 0.0 else 0.5 * hi * (1.0 + eta * mi / (hi * rho_s))
+            # keep each step within a factor of 2 (safeguard far from the root)
+            if hnew > 2.0 * hi:
+                hnew = 2.0 * hi
+            elif hnew < 0.5 * hi:
+                hnew = 0.5 * hi
+            it += 1
+            if abs(hnew - hi) < tol * hi:
+                hi = hnew
+                converged = True
+                break
+            hi = hnew
+        rho_s, drho_dh = _density_sum(i, z, m, hi)
+        h[i] = hi
+        rho[i] = rho_s
+        om = 1.0 + hi / rho_s * drho_dh
+        omega[i] = om
+        n_iter[i] = it if converged else -1
+        # velocity divergence with the same kernel (h_i)
+        acc = 0.0
+        zi = z[i]
+        radius = SUPPORT * hi
+        j = i - 1
+        while j >= 0 and zi - z[j] < radius:
+            acc += m[j] * (v[i] - v[j]) * dwdr_m4(zi - z[j], hi)      # sign(z_ij) = +1
+            j -= 1
+        j = i + 1
+        while j < z.shape[0] and z[j] - zi < radius:
+            acc -= m[j] * (v[i] - v[j]) * dwdr_m4(z[j] - zi, hi)      # sign(z_ij) = -1
+            j += 1
+        divv[i] = -acc / (om * rho_s)
+
+
+@njit(cache=True)
+def interaction_ranges(z, h, lo, hi):
+    """Index ranges ``[lo_i, hi_i)`` holding every j with ``|z_ij| < 2 max(h_i, h_j)``.
+
+    Gather ranges (``|z_ij| < 2 h_i``) come from binary searches on the sorted positions;
+    they are widened to the scatter side (``|z_ij| < 2 h_j``) with a prefix maximum of the
+    gather ends and a suffix minimum of the gather starts, two O(N) sweeps, so that pair
+    loops are symmetric: j sees i whenever i sees j. Pairs inside the range but outside
+    both supports carry zero kernel weight and are skipped by the pair loops.
+    """
+    n = z.shape[0]
+    g_lo = np.empty(n, dtype=np.int64)
+    g_hi = np.empty(n, dtype=np.int64)
+    for i in range(n):
+        g_lo[i] = np.searchsorted(z, z[i] - SUPPORT * h[i], side="right")
+        g_hi[i] = np.searchsorted(z, z[i] + SUPPORT * h[i], side="left")
+    # lo_i = min(g_lo_i, first j with g_hi_j > i); that j never decreases with i
+    j = 0
+    run_max = -1  # max of g_hi over indices < j
+    for i in range(n):
+        while j <= i and max(run_max, g_hi[j]) <= i:
+            run_max = max(run_max, g_hi[j])
+            j += 1
+        lo[i] = min(g_lo[i], j)
+    # hi_i = max(g_hi_i, 1 + last j with g_lo_j <= i); that j never increases as i falls
+    j = n - 1
+    run_min = n + 1  # min of g_lo over indices > j
+    for i in range(n - 1, -1, -1):
+        while j >= i and min(run_min, g_lo[j]) > i:
+            run_min = min(run_min, g_lo[j])
+            j -= 1
+        hi[i] = max(g_hi[i], j + 1)
+
+
+@njit(cache=True, inline="always")
+def monaghan_pi(dz, dv, hbar, cbar, rhobar, alpha, beta, eps):
+    """Monaghan artificial viscosity, eqs. (8)-(9): returns (Pi_ij, mu_ij); 0 if receding."""
+    vr = dv * dz
+    if vr >= 0.0:
+        return 0.0, 0.0
+    mu = hbar * vr / (dz * dz + eps * hbar * hbar)       # <= 0
+    return (-alpha * cbar * mu + beta * mu * mu) / rhobar, -mu
+
+
+@njit(cache=True, parallel=True)
+def force_kernel(z, v, m, h, rho, omega, p, c, alpha, beta_over_alpha, eps,
+                 lo, hi, first, last, acc, dudt, mu_max):
+    """Pressure + viscous acceleration (eq. 12) and adiabatic + viscous du/dt of each particle."""
+    for i in prange(first, last):
+        zi = z[i]
+        hi_ = h[i]
+        pi_term = p[i] / (omega[i] * rho[i] * rho[i])
+        a = 0.0
+        du = 0.0
+        mumax = 0.0
+        for j in range(lo[i], hi[i]):
+            if j == i:
+                continue
+            dz = zi - z[j]
+            r = abs(dz)
+            hj = h[j]
+            if r >= SUPPORT * hi_ and r >= SUPPORT * hj:
+                continue
+            s = 1.0 if dz > 0.0 else -1.0
+            fi = dwdr_m4(r, hi_)
+            fj = dwdr_m4(r, hj)
+            dv = v[i] - v[j]
+            pj_term = p[j] / (omega[j] * rho[j] * rho[j])
+            alpha_ij = 0.5 * (alpha[i] + alpha[j])
+            visc, mu = monaghan_pi(dz, dv, 0.5 * (hi_ + hj), 0.5 * (c[i] + c[j]),
+                                   0.5 * (rho[i] + rho[j]), alpha_ij,
+                                   beta_over_alpha * alpha_ij, eps)
+            fbar = 0.5 * (fi + fj)
+            a -= m[j] * (pi_term * fi + pj_term * fj + visc * fbar) * s
+            du += m[j] * dv * s * (pi_term * fi + 0.5 * visc * fbar)
+            if mu > mumax:
+                mumax = mu
+        acc[i] = a
+        dudt[i] = du
+        mu_max[i] = mumax
+
+
+@njit(cache=True, parallel=True)
+def viscosity_switch_kernel(alpha, divv, divv_old, h, c, dt, have_history,
+                            scheme, alpha_max, alpha_min, decay):
+    """Advance per-particle viscosity ``alpha`` over ``dt``.
+
+    ``scheme`` 1: Morris & Monaghan (1997), ``dalpha/dt = -(alpha - alpha_min)/tau
+    + max(-div v, 0)(alpha_max - alpha)`` integrated exactly for frozen coefficients.
+    ``scheme`` 2: Cullen & Dehnen (2010), ``alpha_loc = alpha_max A / (A + c^2/(2h)^2)`` with
+    ``A = max(-d(div v)/dt, 0)`` from time differencing; alpha jumps up to ``alpha_loc`` and
+    otherwise decays towards it on ``tau = h / (decay c)``. ``tau`` uses the local sound speed.
+    """
+    for i in prange(alpha.shape[0]):
+        tau = h[i] / (decay * c[i]) if c[i] > 0.0 else np.inf
+        if scheme == 1:
+            src = max(-divv[i], 0.0)
+            rate = 1.0 / tau + src
+            eq = (alpha_min / tau + src * alpha_max) / rate if rate > 0.0 else alpha[i]
+            a = eq + (alpha[i] - eq) * np.exp(-rate * dt)
+        else:
+            a_src = 0.0
+            if have_history and dt > 0.0:
+                a_src = max(-(divv[i] - divv_old[i]) / dt, 0.0)
+            # shocks also show up as strong convergence: keep alpha high where div v << 0
+            hs = 2.0 * h[i]
+            loc = alpha_max * hs * hs * a_src / (hs * hs * a_src + c[i] * c[i]) if a_src > 0.0 else 0.0
+            if loc < alpha_min:
+                loc = alpha_min
+            if alpha[i] < loc:
+                a = loc
+            else:
+                a = loc + (alpha[i] - loc) * np.exp(-dt / tau)
+        if a < alpha_min:
+            a = alpha_min
+        if a > alpha_max:
+            a = alpha_max
+        alpha[i] = a

@@ -1,0 +1,131 @@
+"""Derivative evaluation of the neutral fluid: one place for the order of the sweeps.
+
+sort -> ghosts -> density and h (eq. 3) -> equation of state -> interaction ranges
+-> pressure, viscosity and energy sums (eq. 12, SPEC section 3).
+
+:class:`NeutralHydro` is the thin wrapper around the Numba kernels of
+:mod:`slabsph.physics.hydro`: it checks and prepares contiguous float64 arrays, unpacks
+the parameters into scalars, and copies results back to the real particles.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..kernels import SUPPORT
+from . import hydro
+
+_SWITCH_CODES = {"constant": 0, "morris_monaghan": 1, "cullen_dehnen": 2}
+
+
+class SmoothingLengthError(RuntimeError):
+    """The h-rho iteration did not converge for some particle."""
+
+
+@dataclass(frozen=True)
+class HydroParams:
+    eta: float
+    h_tol: float
+    h_max_iter: int
+    switch: int
+    alpha: float
+    beta_over_alpha: float
+    alpha_min: float
+    decay: float
+    eps: float
+
+    @classmethod
+    def from_config(cls, cfg) -> "HydroParams":
+        vc = cfg.viscosity
+        return cls(
+            eta=cfg.particles.eta, h_tol=cfg.particles.h_tolerance,
+            h_max_iter=cfg.particles.h_max_iterations, switch=_SWITCH_CODES[vc.switch],
+            alpha=vc.alpha, beta_over_alpha=(vc.beta / vc.alpha if vc.alpha > 0 else 0.0),
+            alpha_min=vc.alpha_min, decay=vc.decay, eps=vc.softening,
+        )
+
+    def initial_alpha(self) -> float:
+        """Starting alpha: the constant value, or the switch's floor."""
+        return self.alpha if self.switch == 0 else self.alpha_min
+
+
+class NeutralHydro:
+    """SPH sums of the neutral species on a bounded domain."""
+
+    def __init__(self, params: HydroParams, boundary, eos):
+        self.params = params
+        self.boundary = boundary
+        self.eos = eos
+        self.layout = None
+
+    # -- density -------------------------------------------------------------------
+    def density(self, ps) -> None:
+        """Summation density and h of every particle, plus grad-h factor and div v."""
+        ps.sort_by_position()
+        width = 1.25 * SUPPORT * float(np.max(ps.h))
+        prm = self.params
+        for _attempt in range(8):
+            lay = self.boundary.ghosts(ps.z, width)
+            z = lay.extend_position(ps.z)
+            v = lay.extend_velocity(ps.v)
+            m = lay.extend(ps.m)
+            h = lay.extend(ps.h)
+            rho = np.empty_like(z)
+            omega = np.empty_like(z)
+            divv = np.empty_like(z)
+            n_iter = np.zeros(z.shape[0], dtype=np.int64)
+            hydro.density_h_kernel(z, m, v, h, lay.first, lay.last, prm.eta, prm.h_tol,
+                                   prm.h_max_iter, rho, omega, divv, n_iter)
+            real = slice(lay.first, lay.last)
+            if SUPPORT * np.max(h[real]) < width:
+                break
+            width = 1.25 * SUPPORT * float(np.max(h[real]))
+        else:  # pragma: no cover - pathological
+            raise SmoothingLengthError("smoothing lengths keep outgrowing the ghost layer")
+        ps.h[:] = h[real]
+        ps.rho[:] = rho[real]
+        ps.omega[:] = omega[real]
+        ps.divv[:] = divv[real]
+        ps.h_iter[:] = n_iter[real]
+        if np.any(ps.h_iter < 0):
+            bad = int(np.argmin(ps.h_iter))
+            raise SmoothingLengthError(
+                f"h-rho iteration did not converge for particle id {int(ps.ids[bad])} at "
+                f"z = {ps.z[bad]:.6g} within {prm.h_max_iter} iterations")
+        self.layout = lay
+        self._ext = {"z": z, "v": v, "m": m}
+        self.eos.pressure_and_sound_speed(ps.rho, ps.u, ps.p, ps.c)
+
+    # -- forces --------------------------------------------------------------------
+    def forces(self, ps) -> None:
+        """Pressure + viscous acceleration and du/dt (needs :meth:`density` first)."""
+        lay = self.layout
+        prm = self.params
+        z, v, m = self._ext["z"], self._ext["v"], self._ext["m"]
+        h = lay.extend(ps.h)
+        lo = np.empty(lay.n_ext, dtype=np.int64)
+        hi = np.empty(lay.n_ext, dtype=np.int64)
+        hydro.interaction_ranges(z, h, lo, hi)
+        acc = np.zeros(lay.n_ext)
+        dudt = np.zeros(lay.n_ext)
+        mu_max = np.zeros(lay.n_ext)
+        hydro.force_kernel(z, v, m, h, lay.extend(ps.rho), lay.extend(ps.omega),
+                           lay.extend(ps.p), lay.extend(ps.c), lay.extend(ps.alpha),
+                           prm.beta_over_alpha, prm.eps, lo, hi, lay.first, lay.last,
+                           acc, dudt, mu_max)
+        real = slice(lay.first, lay.last)
+        ps.acc[:] = acc[real]
+        ps.dudt[:] = 0.0 if self.eos.isothermal else dudt[real]
+        ps.mu_max[:] = mu_max[real]
+
+    # -- viscosity switch ------------------------------------------------------------
+    def update_alpha(self, ps, dt: float, have_history: bool) -> None:
+        """Advance the viscosity switch over ``dt`` and remember div v for the next step."""
+        prm = self.params
+        if prm.switch != 0:
+            hydro.viscosity_switch_kernel(ps.alpha, ps.divv, ps.divv_old, ps.h, ps.c, dt,
+                                          have_history, prm.switch, prm.alpha, prm.alpha_min,
+                                          prm.decay)
+        ps.divv_old[:] = ps.divv

@@ -1,0 +1,19 @@
+"""Initial conditions, one module per problem (SPEC section 7).
+
+Each module exposes ``setup(cfg, eos) -> dict`` of neutral arrays ``z, v, m, u`` and an
+initial smoothing-length guess ``h``; the density and h are then solved by the SPH core.
+"""
+
+from __future__ import annotations
+
+from . import sod, soundwave
+
+_SETUPS = {
+    "sod": sod.setup,
+    "soundwave": soundwave.setup,
+}
+
+
+def initial_conditions(cfg, eos) -> dict:
+    """Arrays of the neutral particles for the configured problem."""
+    return _SETUPS[cfg.run.problem](cfg, eos)

@@ -1,0 +1,198 @@
+"""The simulation driver: set-up, the step loop, output scheduling.
+
+This is the path both the CLI and the Python API take::
+
+    cfg = slabsph.load_config("configs/sod.toml")
+    sim = slabsph.Simulation(cfg)
+    sim.step()            # one step
+    sim.run()             # to t_end, writing snapshots and the .ev series
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable
+
+import numba
+import numpy as np
+
+from . import output
+from .boundary import Boundary
+from .config import Config, load_config
+from .diagnostics import EV_COLUMNS, global_quantities
+from .integrate import INTEGRATORS
+from .physics.eos import EquationOfState
+from .physics.neutral import HydroParams, NeutralHydro
+from .problems import initial_conditions
+from .state import Clock, ParticleSet
+from .timestep import neutral_timestep
+
+#: Relative tolerance for "the clock has reached an output time".
+_TIME_EPS = 1e-12
+
+
+class OutputDirectoryError(OSError):
+    """The output directory cannot be created or written."""
+
+
+@dataclass
+class Progress:
+    """What a progress callback is told."""
+
+    t: float
+    t_end: float
+    step: int
+    dt: float
+    wall_s: float
+
+
+class Simulation:
+    """One run of a configuration: particles, physics modules, clock and outputs."""
+
+    def __init__(self, cfg: Config, neutrals: ParticleSet | None = None, clock: Clock | None = None):
+        self.cfg = cfg
+        if cfg.run.threads > 0:
+            numba.set_num_threads(min(cfg.run.threads, numba.config.NUMBA_NUM_THREADS))
+        self.eos = EquationOfState.from_config(cfg.eos)
+        self.boundary = Boundary.from_config(cfg.boundary)
+        self.hydro_params = HydroParams.from_config(cfg)
+        self.hydro = NeutralHydro(self.hydro_params, self.boundary, self.eos)
+        self._advance = INTEGRATORS[cfg.run.integrator]
+        self.clock = clock or Clock()
+        if neutrals is None:
+            ic = initial_conditions(cfg, self.eos)
+            neutrals = ParticleSet.from_arrays(**ic, ids=np.arange(1, len(ic["z"]) + 1),
+                                               alpha=self.hydro_params.initial_alpha())
+            self.neutrals = neutrals
+            self.evaluate(self.neutrals)
+            self.hydro.update_alpha(self.neutrals, 0.0, have_history=False)
+        else:
+            self.neutrals = neutrals
+            self.evaluate(self.neutrals)
+        self._have_history = self.clock.step > 0
+        self.clock.dt = self.timestep()
+
+    # -- construction from files -----------------------------------------------------
+    @classmethod
+    def from_config_file(cls, path, overrides=()) -> "Simulation":
+        return cls(load_config(path, overrides))
+
+    @classmethod
+    def from_snapshot(cls, path, cfg: Config | None = None) -> "Simulation":
+        """Rebuild a simulation from a snapshot (its own resolved config unless given)."""
+        snap = output.read_snapshot(path)
+        cfg = cfg or snap.config
+        ps = ParticleSet.from_arrays(**{k: v for k, v in snap.neutrals.items() if k in ParticleSet.fields})
+        return cls(cfg, neutrals=ps, clock=Clock(snap.time, snap.step, snap.dt))
+
+    # -- physics ---------------------------------------------------------------------
+    def evaluate(self, ps: ParticleSet) -> None:
+        """Every rate of the particle set at its current positions, velocities, energies."""
+        self.boundary.wrap(ps.z)
+        self.hydro.density(ps)
+        self.hydro.forces(ps)
+
+    def timestep(self) -> float:
+        ps = self.neutrals
+        tcfg = self.cfg.timestep
+        dt = neutral_timestep(tcfg.criteria, tcfg.courant, ps.h, ps.v, ps.c, ps.acc, ps.alpha,
+                              self.hydro_params.beta_over_alpha, ps.mu_max)
+        return min(dt, tcfg.dt_max)
+
+    @property
+    def t(self) -> float:
+        return self.clock.t
+
+    def step(self, dt: float | None = None) -> float:
+        """Advance one step (``dt`` defaults to the time-step criteria); returns the dt taken."""
+        dt = self.clock.dt if dt is None else dt
+        if not np.isfinite(dt) or dt <= 0.0:
+            raise RuntimeError(f"invalid time step {dt!r} at t = {self.clock.t}")
+        self._advance(self.neutrals, dt, self.evaluate, not self.eos.isothermal)
+        self.hydro.update_alpha(self.neutrals, dt, self._have_history)
+        self._have_history = True
+        self.clock.t += dt
+        self.clock.step += 1
+        self.clock.dt = self.timestep()
+        return dt
+
+    def diagnostics(self) -> dict:
+        return global_quantities(self.clock.t, self.clock.dt, self.clock.step, self.neutrals)
+
+    # -- the run loop -----------------------------------------------------------------
+    def run(self, outdir: str | Path | None = None, write: bool = True,
+            progress: Callable[[Progress], None] | None = None) -> dict:
+        """Advance to ``t_end`` writing snapshots at the output times and the ``.ev`` series.
+
+        Returns a summary dict (steps, wall time, outputs written).
+        """
+        cfg = self.cfg
+        t_end = cfg.run.t_end
+        times = list(cfg.output.times)
+        outdir = Path(outdir or cfg.output.dir)
+        ev = None
+        written = []
+        if write:
+            _prepare_outdir(outdir)
+            output.write_resolved_config(cfg, outdir)
+            ev = output.EvWriter(outdir / "timeseries.ev", EV_COLUMNS)
+        next_out = _first_pending_output(times, self.clock.t)
+        wall0 = time.perf_counter()
+        steps0 = self.clock.step
+        try:
+            if ev is not None:
+                ev.write(self.diagnostics())
+            while True:
+                while next_out < len(times) and self.clock.t >= times[next_out] * (1 - _TIME_EPS) - _TIME_EPS:
+                    if write:
+                        written.append(self._write_snapshot(outdir, next_out))
+                    next_out += 1
+                if self.clock.t >= t_end * (1 - _TIME_EPS) - _TIME_EPS:
+                    break
+                if self.clock.step - steps0 >= cfg.run.max_steps:
+                    raise RuntimeError(f"[run] max_steps = {cfg.run.max_steps} reached at t = {self.clock.t:.6g}")
+                target = times[next_out] if next_out < len(times) else t_end
+                dt = self.clock.dt
+                hits_target = self.clock.t + dt >= target * (1 - _TIME_EPS)
+                if hits_target:
+                    dt = target - self.clock.t
+                elif self.clock.t + 2 * dt > target:
+                    dt = 0.5 * (target - self.clock.t)  # avoid a sliver step before the output
+                self.step(dt)
+                if hits_target:
+                    self.clock.t = target  # land exactly on the output time
+                if ev is not None and (self.clock.step % cfg.output.ev_every == 0):
+                    ev.write(self.diagnostics())
+                if progress is not None:
+                    progress(Progress(self.clock.t, t_end, self.clock.step, dt,
+                                      time.perf_counter() - wall0))
+        finally:
+            if ev is not None:
+                ev.close()
+        wall = time.perf_counter() - wall0
+        return {"steps": self.clock.step - steps0, "wall_s": wall, "t": self.clock.t,
+                "snapshots": [str(p) for p in written], "outdir": str(outdir)}
+
+    def _write_snapshot(self, outdir: Path, index: int) -> Path:
+        path = output.snapshot_path(outdir, self.cfg.output.prefix, index)
+        return output.write_snapshot(path, self.cfg, self.clock.t, self.clock.step, self.clock.dt,
+                                     self.neutrals, self.eos, extra_header={"OutputIndex": index})
+
+
+def _first_pending_output(times, t) -> int:
+    for k, tout in enumerate(times):
+        if tout >= t * (1 - _TIME_EPS) - _TIME_EPS:
+            return k
+    return len(times)
+
+
+def _prepare_outdir(outdir: Path) -> None:
+    try:
+        outdir.mkdir(parents=True, exist_ok=True)
+        probe = outdir / ".slabsph_write_test"
+        probe.write_bytes(b"")
+        probe.unlink()
+    except OSError as exc:
+        raise OutputDirectoryError(f"output directory {outdir}: cannot write there ({exc.strerror or exc})") from None
