@@ -1,0 +1,60 @@
+"""M4 kernel in 1D: normalisation, moments, gradient moments, dW/dh (exact quadrature)."""
+
+import numpy as np
+import pytest
+
+from slabsph.kernels import dwdh_m4, dwdr_m4, kernel_values, w_m4
+
+#: Gauss-Legendre on each polynomial piece is exact for the cubic spline; round-off only.
+MOMENT_TOL = 1e-10
+
+
+def _integrate(f, h, order=8):
+    """Integrate f(z) over the support [-2h, 2h], exact for piecewise cubics with breaks at +-h."""
+    x, w = np.polynomial.legendre.leggauss(order)
+    total = 0.0
+    for a, b in [(-2 * h, -h), (-h, 0.0), (0.0, h), (h, 2 * h)]:
+        z = 0.5 * (b - a) * x + 0.5 * (a + b)
+        total += 0.5 * (b - a) * np.sum(w * f(z))
+    return total
+
+
+def _w(z, h):
+    out_w, out_dw = np.empty_like(z), np.empty_like(z)
+    kernel_values(z, h, out_w, out_dw)
+    return out_w, out_dw
+
+
+@pytest.mark.parametrize("h", [0.37, 1.0, 12.5])
+def test_normalisation_and_moments(h):
+    norm = _integrate(lambda z: _w(z, h)[0], h)
+    first = _integrate(lambda z: z * _w(z, h)[0], h)
+    second = _integrate(lambda z: z * z * _w(z, h)[0], h)
+    assert abs(norm - 1.0) < MOMENT_TOL, f"int W dz = {norm!r}, expected 1"
+    assert abs(first) < MOMENT_TOL * h, f"int z W dz = {first!r}, expected 0"
+    # analytic second moment of the M4 spline in 1D: h^2 / 3
+    assert abs(second - h * h / 3.0) < MOMENT_TOL * h * h, f"int z^2 W dz = {second!r} vs h^2/3"
+
+
+@pytest.mark.parametrize("h", [0.37, 1.0, 12.5])
+def test_gradient_moments(h):
+    zero = _integrate(lambda z: _w(z, h)[1], h)
+    minus_one = _integrate(lambda z: z * _w(z, h)[1], h)
+    assert abs(zero) < MOMENT_TOL / h, f"int dW/dz dz = {zero!r}, expected 0"
+    assert abs(minus_one + 1.0) < MOMENT_TOL, f"int z dW/dz dz = {minus_one!r}, expected -1"
+
+
+def test_derivatives_match_finite_differences():
+    h = 0.8
+    for r in np.linspace(0.01, 1.99, 37) * h:
+        fd_r = (w_m4(r + 1e-6, h) - w_m4(r - 1e-6, h)) / 2e-6
+        fd_h = (w_m4(r, h + 1e-6) - w_m4(r, h - 1e-6)) / 2e-6
+        assert abs(dwdr_m4(r, h) - fd_r) < 1e-7, f"dW/dr at r={r}: {dwdr_m4(r, h)} vs {fd_r}"
+        assert abs(dwdh_m4(r, h) - fd_h) < 1e-7, f"dW/dh at r={r}: {dwdh_m4(r, h)} vs {fd_h}"
+
+
+def test_support_and_continuity():
+    h = 1.0
+    assert w_m4(2.0, h) == 0.0 and dwdr_m4(2.0, h) == 0.0
+    assert abs(w_m4(1.0 - 1e-12, h) - w_m4(1.0 + 1e-12, h)) < 1e-10
+    assert abs(w_m4(0.0, h) - 2.0 / 3.0) < 1e-15

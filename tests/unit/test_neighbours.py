@@ -1,0 +1,46 @@
+"""The sorted 1D interaction ranges against a brute-force O(N^2) neighbour search."""
+
+import numpy as np
+import pytest
+
+from slabsph.physics.hydro import interaction_ranges
+
+
+def _inputs(kind, n, rng):
+    if kind == "random":
+        z = np.sort(rng.uniform(0.0, 1.0, n))
+        h = rng.uniform(0.5, 3.0, n) / n
+    elif kind == "clustered":
+        z = np.sort(np.concatenate([rng.normal(0.3, 0.01, n // 2), rng.normal(0.7, 0.1, n - n // 2)]))
+        # h roughly inversely proportional to the local density, with scatter
+        dens = np.gradient(np.arange(n), z)
+        h = 1.2 / np.maximum(dens, 1.0) * rng.uniform(0.7, 1.5, n)
+    else:  # sorted lattice with smoothly varying h
+        z = np.linspace(0.0, 1.0, n)
+        h = (1.0 + 5.0 * z**2) * 1.2 / n
+    return z, h
+
+
+@pytest.mark.parametrize("kind", ["random", "clustered", "sorted"])
+def test_ranges_match_brute_force(kind):
+    rng = np.random.default_rng(7)
+    n = 600
+    z, h = _inputs(kind, n, rng)
+    lo = np.empty(n, dtype=np.int64)
+    hi = np.empty(n, dtype=np.int64)
+    interaction_ranges(z, h, lo, hi)
+    r = np.abs(z[:, None] - z[None, :])
+    brute = r < 2.0 * np.maximum(h[:, None], h[None, :])
+    missing = 0
+    for i in range(n):
+        idx = np.nonzero(brute[i])[0]
+        missing += np.sum((idx < lo[i]) | (idx >= hi[i]))
+    assert missing == 0, f"{missing} neighbour pairs fall outside the interaction ranges ({kind})"
+    # the range is tight: its end points are true neighbours, so no sweep is wasted
+    ends_ok = sum(brute[i, lo[i]] and brute[i, hi[i] - 1] for i in range(n))
+    assert ends_ok == n, f"{n - ends_ok} ranges are wider than their neighbour sets ({kind})"
+    # symmetric pair sets: j in range(i) whenever i in range(j) for true neighbours
+    found = np.zeros_like(brute)
+    for i in range(n):
+        found[i, lo[i]:hi[i]] = True
+    assert np.array_equal(found & brute, brute), "pair search is not symmetric"
