@@ -2,8 +2,14 @@
 
 ``periodic`` and ``reflect`` are realised with ghost particles: copies of the real
 particles within a layer of the given width of each end, placed as periodic images
-(``z +- L``) or mirror images (``2 z_wall - z``, velocity reversed). The slab
-boundaries (``extrapolate``, ``pressure``) come with the slab physics.
+(``z +- L``) or mirror images (``2 z_wall - z``, velocity reversed).
+
+The free slab has no ghosts. ``extrapolate`` (the paper's boundary particles): the
+particles within ``band`` smoothing lengths of each surface get their hydrodynamic
+rates (pressure acceleration, du/dt, ...) by a least-squares linear fit in z to the
+next ``fit_particles`` inner particles, not from SPH sums over a truncated
+neighbourhood. ``pressure``: a free surface held by a constant external total
+pressure ``P_ext``, subtracted in the pressure terms (see :mod:`slabsph.physics.neutral`).
 
 The ghosts are described by three arrays over the *extended* particle list
 (left ghosts, the real particles, right ghosts, in increasing ``z``): the index of the
@@ -16,6 +22,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+
+from .kernels import SUPPORT
 
 
 @dataclass(frozen=True)
@@ -49,10 +57,20 @@ class Boundary:
     kind: str
     zmin: float
     zmax: float
+    band: float = 4.0
+    fit_particles: int = 8
 
     @classmethod
     def from_config(cls, bcfg) -> "Boundary":
-        return cls(bcfg.kind, bcfg.zmin, bcfg.zmax)
+        return cls(bcfg.kind, bcfg.zmin, bcfg.zmax, bcfg.band, bcfg.fit_particles)
+
+    @property
+    def has_ghosts(self) -> bool:
+        return self.kind in ("periodic", "reflect")
+
+    @property
+    def periodic(self) -> bool:
+        return self.kind == "periodic"
 
     @property
     def length(self) -> float:
@@ -68,6 +86,8 @@ class Boundary:
     def ghosts(self, z_sorted: np.ndarray, width: float) -> GhostLayout:
         """Ghost layout for real particles sorted by ``z`` and a layer ``width``."""
         n = z_sorted.shape[0]
+        if not self.has_ghosts:
+            return GhostLayout(np.arange(n, dtype=np.int64), np.ones(n), np.zeros(n), 0, n, 0.0)
         if width >= self.length:
             raise ValueError(
                 f"ghost layer of width {width:.4g} exceeds the domain length {self.length:.4g}: "
@@ -87,3 +107,50 @@ class Boundary:
         sign = np.concatenate([np.full(nl, left_sign), np.ones(n), np.full(nr, right_sign)])
         shift = np.concatenate([np.full(nl, left_shift), np.zeros(n), np.full(nr, right_shift)])
         return GhostLayout(src, sign, shift, nl, nl + n, width)
+
+
+def _band_size(depth, h, band: float) -> int:
+    """Particles (counted from the surface, ``depth`` increasing) whose rates need replacing.
+
+    A particle is in the band if it lies within ``band * h`` of the surface (the paper's
+    ``4h``), or if its SPH sums see a particle whose own kernel reaches past the surface
+    (a truncated density), i.e. a pair with ``|dz| < 2 max(h_i, h_j)``. With uniform h
+    both rules give 4h; with h growing outwards the second one is the stricter.
+    """
+    truncated = depth < SUPPORT * h
+    if not truncated.any():
+        return int(np.count_nonzero(depth < band * h))
+    deepest = float(depth[truncated].max())
+    reach = float((depth + SUPPORT * h)[truncated].max())
+    in_band = (depth < band * h) | (depth < reach) | (depth - SUPPORT * h < deepest)
+    return int(np.nonzero(in_band)[0].max()) + 1
+
+
+def boundary_bands(z, h, band: float, n_fit: int):
+    """Index ranges of the two surface bands of a free slab and their fit particles.
+
+    Returns ``((lower_band, lower_fit), (upper_band, upper_fit))`` as index arrays into the
+    z-sorted particles: the band (see :func:`_band_size`) and the next ``n_fit`` particles
+    inwards, whose rates are complete SPH sums.
+    """
+    n = z.shape[0]
+    n_lo = _band_size(z - z[0], h, band)
+    n_hi = _band_size((z[-1] - z)[::-1], h[::-1], band)
+    if n_lo + n_hi + 2 * n_fit > n:
+        raise ValueError(f"too few particles ({n}) for boundary bands of {n_lo} + {n_hi} particles "
+                         f"and {n_fit} fit particles on each side")
+    lower_band = np.arange(n_lo)
+    upper_band = np.arange(n - n_hi, n)
+    return ((lower_band, np.arange(n_lo, n_lo + n_fit)),
+            (upper_band, np.arange(n - n_hi - n_fit, n - n_hi)))
+
+
+def extrapolate_linear(z, values, band_idx, fit_idx) -> None:
+    """Replace ``values[band_idx]`` by the least-squares line through ``(z, values)[fit_idx]``."""
+    if band_idx.size == 0:
+        return
+    zf = z[fit_idx]
+    zc = zf.mean()
+    dz = zf - zc
+    slope = np.dot(dz, values[fit_idx] - values[fit_idx].mean()) / np.dot(dz, dz)
+    values[band_idx] = values[fit_idx].mean() + slope * (z[band_idx] - zc)

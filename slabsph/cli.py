@@ -17,6 +17,19 @@ from . import __version__
 EXIT_USER_ERROR = 2
 
 
+def _toml_string(text: str) -> str:
+    """``text`` as a TOML basic string (quotes, backslashes and control characters escaped)."""
+    out = []
+    for ch in text:
+        if ch in '"\\':
+            out.append("\\" + ch)
+        elif ord(ch) < 0x20 or ord(ch) == 0x7F:
+            out.append(f"\\u{ord(ch):04x}")
+        else:
+            out.append(ch)
+    return '"' + "".join(out) + '"'
+
+
 def _user_error(message: str):
     click.echo(f"slabsph: error: {message}", err=True)
     sys.exit(EXIT_USER_ERROR)
@@ -62,17 +75,18 @@ def run(config, outdir, overrides, quiet):
     """Run the simulation described by CONFIG (a TOML file)."""
     from .config import ConfigError, load_config
     from .output import SnapshotError
-    from .simulation import OutputDirectoryError, Simulation
+    from .simulation import OutputDirectoryError, Simulation, _prepare_outdir
 
     overrides = list(overrides)
     if outdir is not None:
-        overrides.append(f'output.dir="{outdir}"')
+        overrides.append("output.dir=" + _toml_string(str(outdir)))
     try:
         cfg = load_config(config, overrides)
+        sim = Simulation(cfg)
+        _prepare_outdir(Path(cfg.output.dir))  # a user error must come before any other output
         if not quiet:
             click.echo(f"slabsph {__version__}: {cfg.run.problem}, {cfg.particles.n_neutral} neutrals, "
                        f"t_end = {cfg.run.t_end:g} [t], output in {cfg.output.dir}", err=True)
-        sim = Simulation(cfg)
         summary = sim.run(progress=None if quiet else _ProgressPrinter())
     except (ConfigError, OutputDirectoryError, SnapshotError) as exc:
         _user_error(str(exc))

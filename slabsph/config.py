@@ -48,7 +48,7 @@ def _p(default, kind, doc, unit="", **kw):
 
 
 #: The problems slabsph can set up; each has a section of its own below.
-PROBLEMS = ("sod", "soundwave")
+PROBLEMS = ("sod", "soundwave", "slab", "jeans")
 
 #: The one documented place for every key, its default, meaning and unit.
 SCHEMA: dict[str, dict[str, Param]] = {
@@ -112,10 +112,29 @@ SCHEMA: dict[str, dict[str, Param]] = {
                      min_exclusive=True),
     },
     "boundary": {
-        "kind": _p("periodic", "str", "'periodic' or 'reflect' (mirror ghosts) at zmin and zmax",
-                   choices=("periodic", "reflect")),
-        "zmin": _p(-0.5, "float", "lower edge of the domain", "[l]"),
-        "zmax": _p(0.5, "float", "upper edge of the domain", "[l]"),
+        "kind": _p("periodic", "str",
+                   "'periodic' or 'reflect' (ghost particles) at zmin and zmax; for the free slab "
+                   "'extrapolate' (the paper's boundary particles) or 'pressure' (constant P_ext)",
+                   choices=("periodic", "reflect", "extrapolate", "pressure")),
+        "zmin": _p(-0.5, "float", "lower edge of the domain (periodic, reflect)", "[l]"),
+        "zmax": _p(0.5, "float", "upper edge of the domain (periodic, reflect)", "[l]"),
+        "p_ext": _p("auto", "float_auto",
+                    "external total pressure of the 'pressure' boundary; 'auto' = the initial "
+                    "surface value of p + B^2/(2 mu0)", "code units", min=0.0),
+        "band": _p(4.0, "float", "width of the 'extrapolate' boundary band, in smoothing lengths",
+                   min=0.0, min_exclusive=True),
+        "fit_particles": _p(8, "int", "inner particles of the linear extrapolation fit", min=2),
+    },
+    "gravity": {
+        "enabled": _p(False, "bool", "self-gravity of the slab (eq. 17); periodic boxes subtract "
+                      "the mean density (Jeans swindle)"),
+        "G": _p(1.0, "float", "Newton's constant (1 in the paper's code units)",
+                "[l]^3 [m]^-1 [t]^-2", min=0.0, min_exclusive=True),
+    },
+    "magnetic": {
+        "model": _p("none", "str", "'none', or 'ideal': flux frozen into the neutrals (B/rho "
+                    "constant per particle), acting through the magnetic pressure",
+                    choices=("none", "ideal")),
     },
     "sod": {
         "left": _p([1.0, 0.0, 1.0], "float3", "left state (rho, v, p)", "code units"),
@@ -127,6 +146,26 @@ SCHEMA: dict[str, dict[str, Param]] = {
         "p0": _p(0.6, "float", "background pressure", "code units", min=0.0, min_exclusive=True),
         "amplitude": _p(1.0e-5, "float", "relative density amplitude of the wave", min=0.0, max=0.1),
         "wavelengths": _p(1, "int", "number of wavelengths in the periodic box", min=1),
+    },
+    "slab": {
+        "rho0": _p(2.24e-4, "float", "central density of the sech^2 layer", "[rho]",
+                   min=0.0, min_exclusive=True),
+        "T0": _p(50.0, "float", "initial uniform temperature", "K", min=0.0, min_exclusive=True),
+        "alpha0": _p(1.0, "float", "ratio of magnetic to gas pressure, B^2/(2 mu0) = alpha0 p",
+                     min=0.0),
+        "z_edge": _p(93.2, "float", "half thickness of the slab", "[l]", min=0.0, min_exclusive=True),
+        "spacing_exponent": _p(1.0, "float",
+                               "particles spaced uniformly in int rho^q dz: q = 1 equal masses, "
+                               "q < 1 graded masses resolving the outer layers", min=0.0, max=1.0),
+    },
+    "jeans": {
+        "rho0": _p(1.0, "float", "mean density", "[rho]", min=0.0, min_exclusive=True),
+        "p0": _p(1.0, "float", "mean pressure (adiabatic gas; isothermal uses [eos] sound_speed)",
+                 "code units", min=0.0, min_exclusive=True),
+        "B0": _p(0.0, "float", "uniform magnetic field (needs [magnetic] model = 'ideal')", "[B]",
+                 min=0.0),
+        "amplitude": _p(1.0e-4, "float", "relative density amplitude", min=0.0, max=0.1),
+        "wavelengths": _p(1, "int", "number of wavelengths in the box", min=1),
     },
 }
 
@@ -153,6 +192,8 @@ class Config:
     viscosity: Any
     timestep: Any
     boundary: Any
+    gravity: Any
+    magnetic: Any
     problem: Any  # the active problem's section
     source: str = "<dict>"
 
@@ -210,6 +251,12 @@ def _coerce(value, p: Param, source: str, where: str):
         if not isinstance(value, bool):
             _fail(source, where, f"expected true or false, got {value!r}")
         return value
+    if kind == "float_auto":
+        if value == "auto":
+            return value
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or math.isnan(float(value)):
+            _fail(source, where, f"expected a number or \"auto\", got {value!r}")
+        return float(value)
     if kind in ("floats", "float3"):
         if isinstance(value, (int, float)) and not isinstance(value, bool) and kind == "floats":
             value = [value]
@@ -227,6 +274,8 @@ def _coerce(value, p: Param, source: str, where: str):
 
 
 def _check_range(value, p: Param, source: str, where: str):
+    if value == "auto" and p.kind == "float_auto":
+        return
     values = value if isinstance(value, list) else [value]
     if p.choices and value not in p.choices:
         _fail(source, where, f"{value!r} is not one of {', '.join(map(repr, p.choices))}"
@@ -267,6 +316,24 @@ def _cross_check(cfg: Config, source: str):
             _fail(source, "[eos] model", "the sod problem needs the 'gamma' equation of state")
     if cfg.run.problem == "soundwave" and cfg.boundary.kind != "periodic":
         _fail(source, "[boundary] kind", "the soundwave problem needs 'periodic' boundaries")
+    free = cfg.boundary.kind in ("extrapolate", "pressure")
+    if cfg.run.problem == "slab":
+        if not free:
+            _fail(source, "[boundary] kind", "the slab problem needs 'extrapolate' or 'pressure'")
+        if not cfg.gravity.enabled:
+            _fail(source, "[gravity] enabled", "the slab problem is self-gravitating: set it true")
+        if cfg.problem.alpha0 > 0 and cfg.magnetic.model == "none":
+            _fail(source, "[magnetic] model", "alpha0 > 0 needs a magnetic model ('ideal')")
+        if cfg.eos.model == "isothermal":
+            _fail(source, "[eos] model", "the slab problem sets a temperature: use 'seed' or 'gamma'")
+    elif free:
+        _fail(source, "[boundary] kind", f"'{cfg.boundary.kind}' is a slab boundary; "
+              f"problem '{cfg.run.problem}' needs 'periodic' or 'reflect'")
+    if cfg.run.problem == "jeans":
+        if cfg.boundary.kind != "periodic":
+            _fail(source, "[boundary] kind", "the jeans problem needs 'periodic' boundaries")
+        if cfg.problem.B0 > 0 and cfg.magnetic.model == "none":
+            _fail(source, "[magnetic] model", "B0 > 0 needs a magnetic model ('ideal')")
     if cfg.particles.n_ion != 0:
         _fail(source, "[particles] n_ion",
               "ion particles need the two-fluid physics, which this build does not include yet")

@@ -4,17 +4,33 @@ from __future__ import annotations
 
 import numpy as np
 
+from .physics.gravity import slab_potential_energy
+
 #: Column names of the ``.ev`` time series, in order (Phantom layout).
 EV_COLUMNS = (
-    "time", "dt", "step", "mass", "momentum", "ekin", "etherm", "etot",
+    "time", "dt", "step", "mass", "momentum", "ekin", "etherm", "emag", "epot", "epext", "etot",
     "rhomax", "vmax", "alphamax", "hmin",
 )
 
 
-def global_quantities(t: float, dt: float, step: int, ps) -> dict:
-    """Mass, momentum and energies of the neutral particle set (code units)."""
+def global_quantities(t: float, dt: float, step: int, ps, G: float = 0.0, boundary=None,
+                      p_ext: float = 0.0) -> dict:
+    """Mass, momentum and energies of the neutral particle set (code units, per unit area).
+
+    ``emag = sum m B^2 / (2 mu0 rho)`` (ideal MHD), ``epot`` the slab's gravitational
+    energy (:func:`slab_potential_energy`), ``epext = P_ext sum m / rho`` the work
+    potential of a constant external pressure; ``etot`` is the sum of all energies,
+    conserved by the equations of motion.
+    """
     ekin = float(np.sum(0.5 * ps.m * ps.v**2))
     etherm = float(np.sum(ps.m * ps.u))
+    emag = float(np.sum(0.5 * ps.m * ps.B**2 / ps.rho))
+    epot = 0.0
+    if G > 0.0:
+        periodic = boundary is not None and boundary.periodic
+        length = boundary.length if boundary is not None else 0.0
+        epot = float(slab_potential_energy(ps.z, ps.m, G, periodic, length))
+    epext = float(p_ext * np.sum(ps.m / ps.rho)) if p_ext else 0.0
     return {
         "time": t,
         "dt": dt,
@@ -23,7 +39,10 @@ def global_quantities(t: float, dt: float, step: int, ps) -> dict:
         "momentum": float(np.sum(ps.m * ps.v)),
         "ekin": ekin,
         "etherm": etherm,
-        "etot": ekin + etherm,
+        "emag": emag,
+        "epot": epot,
+        "epext": epext,
+        "etot": ekin + etherm + emag + epot + epext,
         "rhomax": float(np.max(ps.rho)),
         "vmax": float(np.max(np.abs(ps.v))),
         "alphamax": float(np.max(ps.alpha)),

@@ -71,6 +71,11 @@ NEUTRAL_OUTPUT = (
     OutputField("Accelerations", "acc", _ACC, "Total accelerations dv/dt"),
     OutputField("InternalEnergyRates", "dudt", (0, 2, -3, 0, 0), "Rates du/dt"),
     OutputField("GradHTerms", "omega", _NONE, "Grad-h correction factors Omega (Price 2012)"),
+    OutputField("MagneticFluxDensities", "B", (1, 0, -2, -1, 0),
+                "Magnetic flux density carried by the neutrals (ideal-MHD limit; 0 otherwise)"),
+    OutputField("MagneticFluxPerMass", "b_per_rho", (0, 3, -2, -1, 0),
+                "B / rho, frozen per particle in the ideal-MHD limit"),
+    OutputField("GravitationalAccelerations", "grav", _ACC, "Slab self-gravity g (eq. 17)"),
 )
 
 _PART_GROUPS = {"PartType0": "NeutralParticles"}
@@ -272,23 +277,27 @@ def read_snapshot(path) -> Snapshot:
         raise SnapshotError(f"{path}: no such file") from None
     except OSError as exc:
         raise SnapshotError(f"{path}: not a readable HDF5 file ({exc})") from None
-    with fh:
-        if "Header" not in fh or "PartType0" not in fh or "Parameters" not in fh:
-            raise SnapshotError(f"{path}: not a slabsph snapshot (missing Header, Parameters or PartType0)")
-        hdr = {k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in fh["Header"].attrs.items()}
-        toml_text = fh["Parameters"].attrs["ResolvedConfigTOML"]
-        neutrals = {}
-        try:
+    from .config import tomllib  # noqa: PLC0415  (tomllib, or tomli before py 3.11)
+
+    try:
+        with fh:
+            if "Header" not in fh or "PartType0" not in fh or "Parameters" not in fh:
+                raise SnapshotError(f"{path}: not a slabsph snapshot (missing Header, Parameters or PartType0)")
+            hdr = {k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in fh["Header"].attrs.items()}
+            toml_text = fh["Parameters"].attrs["ResolvedConfigTOML"]
+            neutrals = {}
             for f in NEUTRAL_OUTPUT:
                 data = fh["PartType0"][f.name][...]
                 neutrals[f.attr] = data[:, 0].copy() if f.vector else data
-        except (KeyError, OSError) as exc:
-            raise SnapshotError(f"{path}: damaged or incomplete snapshot ({exc})") from None
-    import tomllib  # noqa: PLC0415  (py>=3.11; the config module handles older versions)
-
-    cfg = load_config(tomllib.loads(toml_text), name=str(path))
-    return Snapshot(path, float(hdr["Time"][0]), int(hdr["Step"][0]), float(hdr["TimeStep"][0]),
-                    cfg, neutrals, hdr)
+        cfg = load_config(tomllib.loads(toml_text), name=str(path))
+        time, step, dt = float(hdr["Time"][0]), int(hdr["Step"][0]), float(hdr["TimeStep"][0])
+    except SnapshotError:
+        raise
+    except (KeyError, OSError, RuntimeError, ValueError, TypeError, IndexError) as exc:
+        # h5py reports damaged metadata as KeyError/RuntimeError/OSError; a damaged embedded
+        # config as TOMLDecodeError/ConfigError (ValueErrors); a missing header attribute as KeyError
+        raise SnapshotError(f"{path}: damaged or incomplete snapshot ({type(exc).__name__}: {exc})") from None
+    return Snapshot(path, time, step, dt, cfg, neutrals, hdr)
 
 
 # --------------------------------------------------------------------------------------

@@ -51,28 +51,42 @@ class Progress:
 class Simulation:
     """One run of a configuration: particles, physics modules, clock and outputs."""
 
-    def __init__(self, cfg: Config, neutrals: ParticleSet | None = None, clock: Clock | None = None):
+    def __init__(self, cfg: Config, neutrals: ParticleSet | None = None, clock: Clock | None = None,
+                 surface_pressure: float = 0.0):
         self.cfg = cfg
         if cfg.run.threads > 0:
             numba.set_num_threads(min(cfg.run.threads, numba.config.NUMBA_NUM_THREADS))
         self.eos = EquationOfState.from_config(cfg.eos)
         self.boundary = Boundary.from_config(cfg.boundary)
         self.hydro_params = HydroParams.from_config(cfg)
-        self.hydro = NeutralHydro(self.hydro_params, self.boundary, self.eos)
+        self.p_ext = 0.0
+        self.hydro = NeutralHydro(self.hydro_params, self.boundary, self.eos,
+                                  ideal_mhd=cfg.magnetic.model == "ideal",
+                                  G=cfg.gravity.G if cfg.gravity.enabled else 0.0)
         self._advance = INTEGRATORS[cfg.run.integrator]
         self.clock = clock or Clock()
         if neutrals is None:
             ic = initial_conditions(cfg, self.eos)
+            surface_pressure = ic.pop("surface_pressure", 0.0)
+            self._set_external_pressure(surface_pressure)
             neutrals = ParticleSet.from_arrays(**ic, ids=np.arange(1, len(ic["z"]) + 1),
                                                alpha=self.hydro_params.initial_alpha())
             self.neutrals = neutrals
             self.evaluate(self.neutrals)
             self.hydro.update_alpha(self.neutrals, 0.0, have_history=False)
         else:
+            self._set_external_pressure(surface_pressure)
             self.neutrals = neutrals
             self.evaluate(self.neutrals)
         self._have_history = self.clock.step > 0
         self.clock.dt = self.timestep()
+
+    def _set_external_pressure(self, surface_pressure: float) -> None:
+        """P_ext of the 'pressure' boundary: configured, or the initial surface value."""
+        bc = self.cfg.boundary
+        if bc.kind == "pressure":
+            self.p_ext = surface_pressure if bc.p_ext == "auto" else bc.p_ext
+        self.hydro.p_ext = self.p_ext
 
     # -- construction from files -----------------------------------------------------
     @classmethod
@@ -85,20 +99,20 @@ class Simulation:
         snap = output.read_snapshot(path)
         cfg = cfg or snap.config
         ps = ParticleSet.from_arrays(**{k: v for k, v in snap.neutrals.items() if k in ParticleSet.fields})
-        return cls(cfg, neutrals=ps, clock=Clock(snap.time, snap.step, snap.dt))
+        return cls(cfg, neutrals=ps, clock=Clock(snap.time, snap.step, snap.dt),
+                   surface_pressure=float(snap.header.get("ExternalPressure", [0.0])[0]))
 
     # -- physics ---------------------------------------------------------------------
     def evaluate(self, ps: ParticleSet) -> None:
         """Every rate of the particle set at its current positions, velocities, energies."""
-        self.boundary.wrap(ps.z)
-        self.hydro.density(ps)
-        self.hydro.forces(ps)
+        self.hydro.evaluate(ps)
 
     def timestep(self) -> float:
         ps = self.neutrals
         tcfg = self.cfg.timestep
+        v_alfven = ps.B / np.sqrt(ps.rho) if self.hydro.ideal_mhd else None
         dt = neutral_timestep(tcfg.criteria, tcfg.courant, ps.h, ps.v, ps.c, ps.acc, ps.alpha,
-                              self.hydro_params.beta_over_alpha, ps.mu_max)
+                              self.hydro_params.beta_over_alpha, ps.mu_max, v_alfven)
         return min(dt, tcfg.dt_max)
 
     @property
@@ -119,7 +133,8 @@ class Simulation:
         return dt
 
     def diagnostics(self) -> dict:
-        return global_quantities(self.clock.t, self.clock.dt, self.clock.step, self.neutrals)
+        return global_quantities(self.clock.t, self.clock.dt, self.clock.step, self.neutrals,
+                                 G=self.hydro.G, boundary=self.boundary, p_ext=self.p_ext)
 
     # -- the run loop -----------------------------------------------------------------
     def run(self, outdir: str | Path | None = None, write: bool = True,
@@ -178,7 +193,8 @@ class Simulation:
     def _write_snapshot(self, outdir: Path, index: int) -> Path:
         path = output.snapshot_path(outdir, self.cfg.output.prefix, index)
         return output.write_snapshot(path, self.cfg, self.clock.t, self.clock.step, self.clock.dt,
-                                     self.neutrals, self.eos, extra_header={"OutputIndex": index})
+                                     self.neutrals, self.eos, extra_header={"OutputIndex": index,
+                                                   "ExternalPressure": np.array([self.p_ext])})
 
 
 def _first_pending_output(times, t) -> int:

@@ -11,10 +11,13 @@ import numpy as np
 NEUTRAL_FIELDS = (
     # evolved state
     "z", "v", "m", "u", "h", "alpha", "divv_old", "ids",
+    # magnetic flux per unit mass, B / rho (constant per particle in the ideal-MHD limit)
+    "b_per_rho",
     # leapfrog half-step values
     "v_half", "u_half",
     # derived by the derivative evaluation
     "rho", "omega", "p", "c", "divv", "acc", "dudt", "mu_max", "h_iter",
+    "B", "grav",
 )
 
 _INT_FIELDS = {"ids": np.int64, "h_iter": np.int64}

@@ -63,6 +63,12 @@ class EquationOfState:
             return np.full_like(np.asarray(rho, dtype=float), self.cs2_iso / (self.gamma - 1.0))
         return np.asarray(p) / ((self.gamma - 1.0) * np.asarray(rho))
 
+    def pressure_over_density(self, T):
+        """``p / rho`` (the isothermal sound speed squared) at temperature ``T`` (K), eq. (18)."""
+        if self.isothermal:
+            return np.full_like(np.asarray(T, dtype=float), self.cs2_iso)
+        return (self.gamma - 1.0) * np.asarray(T, dtype=float) / self.kelvin_per_u
+
     def internal_energy_from_T(self, T):
         """Internal energy per unit mass at temperature ``T`` (K)."""
         return np.asarray(T, dtype=float) / self.kelvin_per_u

@@ -146,13 +146,18 @@ def monaghan_pi(dz, dv, hbar, cbar, rhobar, alpha, beta, eps):
 
 
 @njit(cache=True, parallel=True)
-def force_kernel(z, v, m, h, rho, omega, p, c, alpha, beta_over_alpha, eps,
+def force_kernel(z, v, m, h, rho, omega, p_force, p_gas, c, alpha, beta_over_alpha, eps,
                  lo, hi, first, last, acc, dudt, mu_max):
-    """Pressure + viscous acceleration (eq. 12) and adiabatic + viscous du/dt of each particle."""
+    """Pressure + viscous acceleration (eq. 12) and adiabatic + viscous du/dt of each particle.
+
+    ``p_force`` is the pressure that pushes (gas + magnetic, minus a constant external
+    pressure at a free surface); ``p_gas`` is the gas pressure of the first law.
+    """
     for i in prange(first, last):
         zi = z[i]
         hi_ = h[i]
-        pi_term = p[i] / (omega[i] * rho[i] * rho[i])
+        pi_term = p_force[i] / (omega[i] * rho[i] * rho[i])
+        pi_gas = p_gas[i] / (omega[i] * rho[i] * rho[i])
         a = 0.0
         du = 0.0
         mumax = 0.0
@@ -168,14 +173,14 @@ def force_kernel(z, v, m, h, rho, omega, p, c, alpha, beta_over_alpha, eps,
             fi = dwdr_m4(r, hi_)
             fj = dwdr_m4(r, hj)
             dv = v[i] - v[j]
-            pj_term = p[j] / (omega[j] * rho[j] * rho[j])
+            pj_term = p_force[j] / (omega[j] * rho[j] * rho[j])
             alpha_ij = 0.5 * (alpha[i] + alpha[j])
             visc, mu = monaghan_pi(dz, dv, 0.5 * (hi_ + hj), 0.5 * (c[i] + c[j]),
                                    0.5 * (rho[i] + rho[j]), alpha_ij,
                                    beta_over_alpha * alpha_ij, eps)
             fbar = 0.5 * (fi + fj)
             a -= m[j] * (pi_term * fi + pj_term * fj + visc * fbar) * s
-            du += m[j] * dv * s * (pi_term * fi + 0.5 * visc * fbar)
+            du += m[j] * dv * s * (pi_gas * fi + 0.5 * visc * fbar)
             if mu > mumax:
                 mumax = mu
         acc[i] = a

@@ -1,7 +1,14 @@
 """Derivative evaluation of the neutral fluid: one place for the order of the sweeps.
 
-sort -> ghosts -> density and h (eq. 3) -> equation of state -> interaction ranges
--> pressure, viscosity and energy sums (eq. 12, SPEC section 3).
+sort -> ghosts -> density and h (eq. 3) -> equation of state and magnetic pressure
+-> interaction ranges -> pressure, viscosity and energy sums (eq. 12, SPEC section 3)
+-> boundary-band extrapolation (free slab) -> slab gravity (eq. 17).
+
+In the ideal-MHD limit the field is frozen into the neutrals, ``B_i = (B/rho)_i rho_i``
+with ``(B/rho)_i`` constant, and pushes through the magnetic pressure ``B^2/(2 mu0)``
+added to the gas pressure in the momentum equation (16). A ``pressure`` boundary
+subtracts the constant ``P_ext`` from that total pressure: a uniform state then exerts
+no force and a free surface feels ``P_ext``.
 
 :class:`NeutralHydro` is the thin wrapper around the Numba kernels of
 :mod:`slabsph.physics.hydro`: it checks and prepares contiguous float64 arrays, unpacks
@@ -14,8 +21,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..boundary import boundary_bands, extrapolate_linear
 from ..kernels import SUPPORT
-from . import hydro
+from . import gravity, hydro
 
 _SWITCH_CODES = {"constant": 0, "morris_monaghan": 1, "cullen_dehnen": 2}
 
@@ -54,11 +62,29 @@ class HydroParams:
 class NeutralHydro:
     """SPH sums of the neutral species on a bounded domain."""
 
-    def __init__(self, params: HydroParams, boundary, eos):
+    def __init__(self, params: HydroParams, boundary, eos, ideal_mhd: bool = False,
+                 p_ext: float = 0.0, G: float = 0.0):
         self.params = params
         self.boundary = boundary
         self.eos = eos
+        self.ideal_mhd = ideal_mhd
+        self.p_ext = p_ext
+        self.G = G
         self.layout = None
+
+    def evaluate(self, ps) -> None:
+        """Every rate of the neutrals at their current positions, velocities, energies."""
+        self.boundary.wrap(ps.z)
+        self.density(ps)
+        self.forces(ps)
+        if self.boundary.kind == "extrapolate":
+            self.extrapolate_boundary_rates(ps)
+        if self.G > 0.0:
+            gravity.slab_gravity(ps.z, ps.m, self.G, self.boundary.periodic, self.boundary.length,
+                                 ps.grav)
+            ps.acc += ps.grav
+        else:
+            ps.grav[:] = 0.0
 
     # -- density -------------------------------------------------------------------
     def density(self, ps) -> None:
@@ -97,6 +123,14 @@ class NeutralHydro:
         self.layout = lay
         self._ext = {"z": z, "v": v, "m": m}
         self.eos.pressure_and_sound_speed(ps.rho, ps.u, ps.p, ps.c)
+        if self.ideal_mhd:
+            np.multiply(ps.b_per_rho, ps.rho, out=ps.B)
+        else:
+            ps.B[:] = 0.0
+
+    def force_pressure(self, ps) -> np.ndarray:
+        """Total pressure of the momentum equation: ``p + B^2/(2 mu0) - P_ext``."""
+        return ps.p + 0.5 * ps.B**2 - self.p_ext
 
     # -- forces --------------------------------------------------------------------
     def forces(self, ps) -> None:
@@ -112,13 +146,27 @@ class NeutralHydro:
         dudt = np.zeros(lay.n_ext)
         mu_max = np.zeros(lay.n_ext)
         hydro.force_kernel(z, v, m, h, lay.extend(ps.rho), lay.extend(ps.omega),
-                           lay.extend(ps.p), lay.extend(ps.c), lay.extend(ps.alpha),
+                           lay.extend(self.force_pressure(ps)), lay.extend(ps.p),
+                           lay.extend(ps.c), lay.extend(ps.alpha),
                            prm.beta_over_alpha, prm.eps, lo, hi, lay.first, lay.last,
                            acc, dudt, mu_max)
         real = slice(lay.first, lay.last)
         ps.acc[:] = acc[real]
         ps.dudt[:] = 0.0 if self.eos.isothermal else dudt[real]
         ps.mu_max[:] = mu_max[real]
+
+    def extrapolate_boundary_rates(self, ps) -> None:
+        """The paper's boundary particles: linear extrapolation of the hydro rates (SPEC 4).
+
+        The fit is linear in the Lagrangian column-mass coordinate: there the pressure
+        acceleration of a hydrostatic slab, ``-g = 2 pi G (2 sigma - M)``, is exactly linear
+        whatever the density profile, so the extrapolation keeps an equilibrium intact.
+        """
+        bands = boundary_bands(ps.z, ps.h, self.boundary.band, self.boundary.fit_particles)
+        sigma = np.cumsum(ps.m) - 0.5 * ps.m
+        for band, fit in bands:
+            extrapolate_linear(sigma, ps.acc, band, fit)
+            extrapolate_linear(sigma, ps.dudt, band, fit)
 
     # -- viscosity switch ------------------------------------------------------------
     def update_alpha(self, ps, dt: float, have_history: bool) -> None:

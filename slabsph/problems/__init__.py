@@ -6,11 +6,13 @@ initial smoothing-length guess ``h``; the density and h are then solved by the S
 
 from __future__ import annotations
 
-from . import sod, soundwave
+from . import jeans, slab, sod, soundwave
 
 _SETUPS = {
     "sod": sod.setup,
     "soundwave": soundwave.setup,
+    "slab": slab.setup,
+    "jeans": jeans.setup,
 }
 
 

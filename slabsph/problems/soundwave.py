@@ -9,18 +9,14 @@ from __future__ import annotations
 
 import numpy as np
 
+from .lattice import sine_perturbed_lattice
+
 
 def setup(cfg, eos) -> dict:
     n = cfg.particles.n_neutral
-    zmin, zmax = cfg.boundary.zmin, cfg.boundary.zmax
     prm = cfg.problem
-    length = zmax - zmin
-    k = 2.0 * np.pi * prm.wavelengths / length
-    dz = length / n
-    z0 = zmin + (np.arange(n) + 0.5) * dz
-    z = z0 + prm.amplitude / k * np.cos(k * z0)
+    z, dz, _, delta = sine_perturbed_lattice(cfg)
     c = sound_speed(cfg, eos)
-    delta = prm.amplitude * np.sin(k * z)
     u0 = float(eos.internal_energy(np.array([prm.rho0]), np.array([prm.p0]))[0])
     u = u0 * (1.0 + delta) ** (eos.gamma - 1.0) if not eos.isothermal else np.full(n, u0)
     return {
