@@ -17,19 +17,6 @@ from . import __version__
 EXIT_USER_ERROR = 2
 
 
-def _toml_string(text: str) -> str:
-    """``text`` as a TOML basic string (quotes, backslashes and control characters escaped)."""
-    out = []
-    for ch in text:
-        if ch in '"\\':
-            out.append("\\" + ch)
-        elif ord(ch) < 0x20 or ord(ch) == 0x7F:
-            out.append(f"\\u{ord(ch):04x}")
-        else:
-            out.append(ch)
-    return '"' + "".join(out) + '"'
-
-
 def _user_error(message: str):
     click.echo(f"slabsph: error: {message}", err=True)
     sys.exit(EXIT_USER_ERROR)
@@ -74,12 +61,13 @@ def main():
 def run(config, outdir, overrides, quiet):
     """Run the simulation described by CONFIG (a TOML file)."""
     from .config import ConfigError, load_config
-    from .output import SnapshotError
+    from .errors import SimulationError
+    from .output import SnapshotError, toml_value
     from .simulation import OutputDirectoryError, Simulation, _prepare_outdir
 
     overrides = list(overrides)
     if outdir is not None:
-        overrides.append("output.dir=" + _toml_string(str(outdir)))
+        overrides.append("output.dir=" + toml_value(str(outdir)))
     try:
         cfg = load_config(config, overrides)
         sim = Simulation(cfg)
@@ -92,6 +80,9 @@ def run(config, outdir, overrides, quiet):
         _user_error(str(exc))
     except ValueError as exc:  # bad initial conditions from consistent-looking input
         _user_error(f"{config}: cannot set up the run: {exc}")
+    except SimulationError as exc:
+        click.echo(f"slabsph: run stopped: {exc}", err=True)
+        sys.exit(1)
     if not quiet:
         rate = summary["steps"] / max(summary["wall_s"], 1e-9)
         click.echo(f"done: t = {summary['t']:.6g} [t] in {summary['steps']} steps, "

@@ -203,8 +203,8 @@ class Config:
         for sec in SCHEMA:
             if sec in PROBLEM_SECTIONS:
                 continue
-            out[sec] = dataclasses.asdict(getattr(self, sec))
-        out[self.run.problem] = dataclasses.asdict(self.problem)
+            out[sec] = _plain(dataclasses.asdict(getattr(self, sec)))
+        out[self.run.problem] = _plain(dataclasses.asdict(self.problem))
         return out
 
     def replace(self, **sections_and_keys) -> "Config":
@@ -213,6 +213,11 @@ class Config:
         for sec, values in sections_and_keys.items():
             data.setdefault(sec, {}).update(values)
         return load_config(data, name=self.source)
+
+
+def _plain(section: dict) -> dict:
+    """Section values as TOML-ready plain values (tuples become lists)."""
+    return {k: list(v) if isinstance(v, tuple) else v for k, v in section.items()}
 
 
 # --------------------------------------------------------------------------------------
@@ -269,14 +274,14 @@ def _coerce(value, p: Param, source: str, where: str):
             out.append(float(x))
         if kind == "float3" and len(out) != 3:
             _fail(source, where, f"expected 3 numbers, got {len(out)}")
-        return out
+        return tuple(out)
     raise AssertionError(kind)  # pragma: no cover
 
 
 def _check_range(value, p: Param, source: str, where: str):
     if value == "auto" and p.kind == "float_auto":
         return
-    values = value if isinstance(value, list) else [value]
+    values = list(value) if isinstance(value, tuple) else [value]
     if p.choices and value not in p.choices:
         _fail(source, where, f"{value!r} is not one of {', '.join(map(repr, p.choices))}"
               + (_suggest(value, p.choices) if isinstance(value, str) else ""))
@@ -292,6 +297,8 @@ def _check_range(value, p: Param, source: str, where: str):
 
 def _cross_check(cfg: Config, source: str):
     """Consistency between keys of different sections."""
+    if math.isinf(cfg.run.t_end):
+        _fail(source, "[run] t_end", "must be finite")
     times = cfg.output.times
     if not times:
         _fail(source, "[output] times", "needs at least one output time")

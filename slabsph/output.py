@@ -109,7 +109,8 @@ def _revision() -> str:
 # TOML of the resolved configuration
 # --------------------------------------------------------------------------------------
 
-def _toml_value(v) -> str:
+def toml_value(v) -> str:
+    """One value in TOML syntax (strings escaped, including control characters)."""
     if isinstance(v, bool):
         return "true" if v else "false"
     if isinstance(v, (int, np.integer)):
@@ -122,9 +123,17 @@ def _toml_value(v) -> str:
             return "-inf"
         return repr(v)
     if isinstance(v, str):
-        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
+        out = []
+        for ch in v:
+            if ch in '"\\':
+                out.append("\\" + ch)
+            elif ord(ch) < 0x20 or ord(ch) == 0x7F:
+                out.append(f"\\u{ord(ch):04x}")
+            else:
+                out.append(ch)
+        return '"' + "".join(out) + '"'
     if isinstance(v, (list, tuple)):
-        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+        return "[" + ", ".join(toml_value(x) for x in v) + "]"
     raise TypeError(f"cannot write {type(v).__name__} to TOML")
 
 
@@ -133,7 +142,7 @@ def config_to_toml(cfg: Config) -> str:
     lines = [f"# resolved configuration written by slabsph {__version__}"]
     for sec, body in cfg.to_dict().items():
         lines.append(f"\n[{sec}]")
-        lines += [f"{key} = {_toml_value(val)}" for key, val in body.items()]
+        lines += [f"{key} = {toml_value(val)}" for key, val in body.items()]
     return "\n".join(lines) + "\n"
 
 

@@ -21,6 +21,7 @@ import numpy as np
 from . import output
 from .boundary import Boundary
 from .config import Config, load_config
+from .errors import SimulationError
 from .diagnostics import EV_COLUMNS, global_quantities
 from .integrate import INTEGRATORS
 from .physics.eos import EquationOfState
@@ -74,12 +75,16 @@ class Simulation:
             self.neutrals = neutrals
             self.evaluate(self.neutrals)
             self.hydro.update_alpha(self.neutrals, 0.0, have_history=False)
+            self.clock.dt = self.timestep()
         else:
+            # a restored state carries its rates and time step: nothing is recomputed, so a
+            # restarted run continues bitwise like an uninterrupted one
             self._set_external_pressure(surface_pressure)
             self.neutrals = neutrals
-            self.evaluate(self.neutrals)
+            if clock is None:
+                self.evaluate(self.neutrals)
+                self.clock.dt = self.timestep()
         self._have_history = self.clock.step > 0
-        self.clock.dt = self.timestep()
 
     def _set_external_pressure(self, surface_pressure: float) -> None:
         """P_ext of the 'pressure' boundary: configured, or the initial surface value."""
@@ -95,7 +100,7 @@ class Simulation:
 
     @classmethod
     def from_snapshot(cls, path, cfg: Config | None = None) -> "Simulation":
-        """Rebuild a simulation from a snapshot (its own resolved config unless given)."""
+        """Continue from a snapshot (its own resolved config unless given), bitwise."""
         snap = output.read_snapshot(path)
         cfg = cfg or snap.config
         ps = ParticleSet.from_arrays(**{k: v for k, v in snap.neutrals.items() if k in ParticleSet.fields})
@@ -123,7 +128,7 @@ class Simulation:
         """Advance one step (``dt`` defaults to the time-step criteria); returns the dt taken."""
         dt = self.clock.dt if dt is None else dt
         if not np.isfinite(dt) or dt <= 0.0:
-            raise RuntimeError(f"invalid time step {dt!r} at t = {self.clock.t}")
+            raise SimulationError(f"invalid time step {dt!r} at t = {self.clock.t}")
         self._advance(self.neutrals, dt, self.evaluate, not self.eos.isothermal)
         self.hydro.update_alpha(self.neutrals, dt, self._have_history)
         self._have_history = True
@@ -167,7 +172,7 @@ class Simulation:
                 if self.clock.t >= t_end * (1 - _TIME_EPS) - _TIME_EPS:
                     break
                 if self.clock.step - steps0 >= cfg.run.max_steps:
-                    raise RuntimeError(f"[run] max_steps = {cfg.run.max_steps} reached at t = {self.clock.t:.6g}")
+                    raise SimulationError(f"[run] max_steps = {cfg.run.max_steps} reached at t = {self.clock.t:.6g}")
                 target = times[next_out] if next_out < len(times) else t_end
                 dt = self.clock.dt
                 hits_target = self.clock.t + dt >= target * (1 - _TIME_EPS)

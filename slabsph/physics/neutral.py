@@ -21,15 +21,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..errors import SmoothingLengthError
 from ..boundary import boundary_bands, extrapolate_linear
 from ..kernels import SUPPORT
 from . import gravity, hydro
 
 _SWITCH_CODES = {"constant": 0, "morris_monaghan": 1, "cullen_dehnen": 2}
-
-
-class SmoothingLengthError(RuntimeError):
-    """The h-rho iteration did not converge for some particle."""
 
 
 @dataclass(frozen=True)

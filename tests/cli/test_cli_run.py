@@ -91,7 +91,7 @@ def test_resolved_config_loads_back_equal(sod_run):
     resolved = slabsph.load_config(outdir / "config_resolved.toml")
     direct = slabsph.load_config(SOD_TOML, [*OVERRIDES, f"output.dir='{outdir}'"])
     assert resolved.to_dict() == direct.to_dict()
-    assert resolved.run.t_end == 0.05 and resolved.output.times == [0.0, 0.05]
+    assert resolved.run.t_end == 0.05 and list(resolved.output.times) == [0.0, 0.05]
 
 
 def test_quiet_prints_nothing(tmp_path):

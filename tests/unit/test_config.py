@@ -40,8 +40,8 @@ def typed(d):
     """Nested dict with each leaf replaced by (type, value): equality then also checks types."""
     if isinstance(d, dict):
         return {k: typed(v) for k, v in d.items()}
-    if isinstance(d, list):
-        return (list, [typed(x) for x in d])
+    if isinstance(d, (list, tuple)):
+        return (type(d), [typed(x) for x in d])
     return (type(d), d)
 
 
@@ -56,7 +56,7 @@ def test_load_from_dict():
     assert isinstance(cfg, Config)
     assert cfg.run.t_end == 0.1 and isinstance(cfg.run.t_end, float)
     assert cfg.output.dir == "out"
-    assert cfg.output.times == [0.0, 0.1]
+    assert cfg.output.times == (0.0, 0.1)
     assert cfg.particles.n_neutral == 60 and isinstance(cfg.particles.n_neutral, int)
     assert cfg.run.problem == "sod" and cfg.problem.z_interface == SCHEMA["sod"]["z_interface"].default
     assert cfg.source == "<dict>"
@@ -82,7 +82,7 @@ def test_config_error_is_a_value_error():
 def test_int_for_float_key_becomes_float():
     cfg = load_config(base(run={"t_end": 1}, output={"times": [0, 1]}))
     assert typed(cfg.run.t_end) == (float, 1.0)
-    assert typed(cfg.output.times) == (list, [(float, 0.0), (float, 1.0)])
+    assert typed(cfg.output.times) == (tuple, [(float, 0.0), (float, 1.0)])
 
 
 def test_config_sections_match_schema():
@@ -138,11 +138,11 @@ def test_override_int():
 
 def test_override_list():
     cfg = load_config(BASE, ["output.times=[0.0, 0.05, 0.1]"])
-    assert typed(cfg.output.times) == (list, [(float, 0.0), (float, 0.05), (float, 0.1)])
+    assert typed(cfg.output.times) == (tuple, [(float, 0.0), (float, 0.05), (float, 0.1)])
 
 
 def test_override_scalar_for_list_key_is_a_one_element_list():
-    assert load_config(BASE, ["output.times=0.1"]).output.times == [0.1]
+    assert load_config(BASE, ["output.times=0.1"]).output.times == (0.1,)
 
 
 @pytest.mark.parametrize("text", ["run.integrator=euler", 'run.integrator="euler"',
@@ -215,7 +215,7 @@ def test_to_dict_is_a_copy():
     d = cfg.to_dict()
     d["output"]["times"].append(99.0)
     d["run"]["t_end"] = 99.0
-    assert cfg.output.times == [0.0, 0.1] and cfg.run.t_end == 0.1
+    assert cfg.output.times == (0.0, 0.1) and cfg.run.t_end == 0.1
 
 
 def test_replace_returns_revalidated_copy():

@@ -222,10 +222,6 @@ def test_config_round_trips_through_snapshot(run):
     assert list(snap.config.output.times) == list(OUTPUT_TIMES)
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "Simulation.from_snapshot re-evaluates the derivatives at the restored (v, u): the leapfrog "
-    "stores acc, du/dt, div v, p, c evaluated at the *predicted* (v, u) of the last step, and the "
-    "h-rho solve moves h, rho, Omega by ~1 ulp; the time step is recomputed instead of restored"))
 def test_from_snapshot_restores_the_snapshot_state_bitwise(run):
     path = run.snapshots[1]
     snap = slabsph.read_snapshot(path)
@@ -237,9 +233,6 @@ def test_from_snapshot_restores_the_snapshot_state_bitwise(run):
     assert changed == []
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "restart is not bitwise: from_snapshot re-evaluates the rates and the time step (see above); "
-    "after 9 steps the restarted run differs from the uninterrupted one by ~1e-5 relative"))
 def test_restart_from_snapshot_reproduces_the_uninterrupted_run(run, tmp_path):
     sim = Simulation.from_snapshot(run.snapshots[1])
     summary = sim.run(outdir=tmp_path)
