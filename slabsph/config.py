@@ -48,7 +48,7 @@ def _p(default, kind, doc, unit="", **kw):
 
 
 #: The problems slabsph can set up; each has a section of its own below.
-PROBLEMS = ("sod", "soundwave", "slab", "jeans")
+PROBLEMS = ("sod", "soundwave", "slab", "jeans", "ad_diffusion", "ad_wave")
 
 #: The one documented place for every key, its default, meaning and unit.
 SCHEMA: dict[str, dict[str, Param]] = {
@@ -77,6 +77,7 @@ SCHEMA: dict[str, dict[str, Param]] = {
         "h_tolerance": _p(1.0e-8, "float",
                           "relative tolerance of the h-rho Newton iteration", min=1e-14, max=1e-2),
         "h_max_iterations": _p(50, "int", "iteration cap of the h-rho solve", min=1),
+        "freeze_neutrals": _p(False, "bool", "hold the neutrals fixed (the ad_diffusion test)"),
     },
     "eos": {
         "model": _p("gamma", "str",
@@ -132,9 +133,40 @@ SCHEMA: dict[str, dict[str, Param]] = {
                 "[l]^3 [m]^-1 [t]^-2", min=0.0, min_exclusive=True),
     },
     "magnetic": {
-        "model": _p("none", "str", "'none', or 'ideal': flux frozen into the neutrals (B/rho "
-                    "constant per particle), acting through the magnetic pressure",
-                    choices=("none", "ideal")),
+        "model": _p("none", "str", "'none'; 'ideal': flux frozen into the neutrals (B/rho "
+                    "constant per particle), acting through the magnetic pressure; 'two_fluid': "
+                    "the field is carried by ion particles that drift through the neutrals",
+                    choices=("none", "ideal", "two_fluid")),
+    },
+    "ambipolar": {
+        "gamma_ad": _p(1.8e10, "float", "ion-neutral drag coefficient gamma_AD",
+                       "[l]^3 [m]^-1 [t]^-1", min=0.0, min_exclusive=True),
+        "drift_form": _p("eq10", "str", "SPH drift velocity: 'eq10' (density inside the operator) "
+                         "or 'eq7' (Hosking & Whitworth 2004)", choices=("eq10", "eq7")),
+        "neutral_drift": _p("neville", "str", "drift at the neutrals: 'neville' polynomial through "
+                            "the nearest ions (the paper's) or 'sph' interpolation",
+                            choices=("neville", "sph")),
+        "neville_points": _p(4, "int", "ions in the Neville interpolation (polynomial degree + 1)",
+                             min=2, max=8),
+        "alpha_star": _p(1.0, "float", "linear coefficient of the ion viscosity (eq. 8)", min=0.0),
+        "beta_star": _p(2.0, "float", "quadratic coefficient of the ion viscosity (eq. 8)", min=0.0),
+        "softening": _p(0.01, "float", "epsilon in eq. 9 for the ions (the paper prints 0.001)",
+                        min=0.0, min_exclusive=True),
+        "induction": _p("flux", "str", "'flux': each ion carries a constant magnetic flux "
+                        "(conservative form of eq. 24 following the ions); 'eq14': integrate "
+                        "dB/dt of eq. 14", choices=("flux", "eq14")),
+        "gradient_correction": _p(True, "bool", "normalise the magnetic-pressure gradient of the "
+                                  "drift (eqs. 7/10) and eq. 14 by their discrete first moment, "
+                                  "exact for linear fields (the plain M4 sum is 2.2% steep at eta = 1.2)"),
+    },
+    "ionisation": {
+        "law": _p("seed", "str", "'seed' (eq. 4), 'constant' (rho_i = C) or 'power' (C rho^nu)",
+                  choices=("seed", "constant", "power")),
+        "epsilon": _p(1.8e-9, "float", "epsilon of eq. 4", "[l]^-3/2 [m]^1/2", min=0.0),
+        "epsilon_prime": _p(3.5e-17, "float", "epsilon' of eq. 4", "[l]^-15/2 [m]^5/2", min=0.0),
+        "C": _p(1.0, "float", "coefficient of the 'constant' and 'power' laws", "code units",
+                min=0.0, min_exclusive=True),
+        "nu": _p(0.5, "float", "exponent of the 'power' law", min=0.0),
     },
     "sod": {
         "left": _p([1.0, 0.0, 1.0], "float3", "left state (rho, v, p)", "code units"),
@@ -157,6 +189,20 @@ SCHEMA: dict[str, dict[str, Param]] = {
         "spacing_exponent": _p(1.0, "float",
                                "particles spaced uniformly in int rho^q dz: q = 1 equal masses, "
                                "q < 1 graded masses resolving the outer layers", min=0.0, max=1.0),
+    },
+    "ad_diffusion": {
+        "rho0": _p(1.0, "float", "uniform neutral density (held fixed)", "[rho]", min=0.0,
+                   min_exclusive=True),
+        "B0": _p(1.0, "float", "mean field", "[B]", min=0.0, min_exclusive=True),
+        "amplitude": _p(0.01, "float", "field perturbation d / B0", min=0.0, max=0.2),
+        "wavelengths": _p(1, "int", "number of wavelengths in the box", min=1),
+    },
+    "ad_wave": {
+        "rho0": _p(1.0, "float", "mean neutral density", "[rho]", min=0.0, min_exclusive=True),
+        "B0": _p(1.0, "float", "mean field (v_A = B0 / sqrt(rho0))", "[B]", min=0.0,
+                 min_exclusive=True),
+        "amplitude": _p(1.0e-4, "float", "relative amplitude of the eigenmode", min=0.0, max=0.1),
+        "wavelengths": _p(1, "int", "number of wavelengths in the box", min=1),
     },
     "jeans": {
         "rho0": _p(1.0, "float", "mean density", "[rho]", min=0.0, min_exclusive=True),
@@ -194,6 +240,8 @@ class Config:
     boundary: Any
     gravity: Any
     magnetic: Any
+    ambipolar: Any
+    ionisation: Any
     problem: Any  # the active problem's section
     source: str = "<dict>"
 
@@ -341,9 +389,16 @@ def _cross_check(cfg: Config, source: str):
             _fail(source, "[boundary] kind", "the jeans problem needs 'periodic' boundaries")
         if cfg.problem.B0 > 0 and cfg.magnetic.model == "none":
             _fail(source, "[magnetic] model", "B0 > 0 needs a magnetic model ('ideal')")
-    if cfg.particles.n_ion != 0:
-        _fail(source, "[particles] n_ion",
-              "ion particles need the two-fluid physics, which this build does not include yet")
+    two_fluid = cfg.magnetic.model == "two_fluid"
+    if two_fluid and cfg.particles.n_ion < 2:
+        _fail(source, "[particles] n_ion", "the 'two_fluid' model needs at least 2 ion particles")
+    if not two_fluid and cfg.particles.n_ion != 0:
+        _fail(source, "[particles] n_ion", "ion particles need [magnetic] model = 'two_fluid'")
+    if cfg.run.problem in ("ad_diffusion", "ad_wave"):
+        if not two_fluid:
+            _fail(source, "[magnetic] model", f"the {cfg.run.problem} problem needs 'two_fluid'")
+        if cfg.boundary.kind != "periodic":
+            _fail(source, "[boundary] kind", f"the {cfg.run.problem} problem needs 'periodic'")
 
 
 def parse_override(text: str) -> tuple[str, str, Any]:

@@ -9,22 +9,31 @@ from .physics.gravity import slab_potential_energy
 #: Column names of the ``.ev`` time series, in order (Phantom layout).
 EV_COLUMNS = (
     "time", "dt", "step", "mass", "momentum", "ekin", "etherm", "emag", "epot", "epext", "etot",
-    "rhomax", "vmax", "alphamax", "hmin",
+    "rhomax", "vmax", "alphamax", "hmin", "flux", "ionmass", "vdmax", "eheatad",
 )
 
 
 def global_quantities(t: float, dt: float, step: int, ps, G: float = 0.0, boundary=None,
-                      p_ext: float = 0.0) -> dict:
+                      p_ext: float = 0.0, ions=None) -> dict:
     """Mass, momentum and energies of the neutral particle set (code units, per unit area).
 
     ``emag = sum m B^2 / (2 mu0 rho)`` (ideal MHD), ``epot`` the slab's gravitational
     energy (:func:`slab_potential_energy`), ``epext = P_ext sum m / rho`` the work
     potential of a constant external pressure; ``etot`` is the sum of all energies,
-    conserved by the equations of motion.
+    conserved by the equations of motion. With ions: ``emag = sum (m/rho_i) B^2/2`` over the
+    ions, the magnetic ``flux = sum m B / rho_i``, total ion mass, max |v_d|, and the
+    ambipolar heating power ``eheatad = sum m Gamma_AD``.
     """
     ekin = float(np.sum(0.5 * ps.m * ps.v**2))
     etherm = float(np.sum(ps.m * ps.u))
     emag = float(np.sum(0.5 * ps.m * ps.B**2 / ps.rho))
+    flux = ionmass = vdmax = 0.0
+    if ions is not None:
+        vol = ions.m / ions.rho_i
+        emag = float(np.sum(0.5 * vol * ions.B**2))
+        flux = float(np.sum(vol * ions.B))             # sum_a m_a B_a / rho_i,a
+        ionmass = float(np.sum(ions.m))
+        vdmax = float(np.max(np.abs(ions.v_d)))
     epot = 0.0
     if G > 0.0:
         periodic = boundary is not None and boundary.periodic
@@ -47,4 +56,8 @@ def global_quantities(t: float, dt: float, step: int, ps, G: float = 0.0, bounda
         "vmax": float(np.max(np.abs(ps.v))),
         "alphamax": float(np.max(ps.alpha)),
         "hmin": float(np.min(ps.h)),
+        "flux": flux,
+        "ionmass": ionmass,
+        "vdmax": vdmax,
+        "eheatad": float(np.sum(ps.m * ps.heat_ad)),
     }

@@ -51,6 +51,7 @@ _VEL = (0, 1, -1, 0, 0)
 _ACC = (0, 1, -2, 0, 0)
 _NONE = (0, 0, 0, 0, 0)
 _U = (0, 2, -2, 0, 0)
+_RHO = (1, -3, 0, 0, 0)
 
 #: Neutral (PartType0) datasets. Particle masses are column densities in a 1D slab.
 NEUTRAL_OUTPUT = (
@@ -76,9 +77,36 @@ NEUTRAL_OUTPUT = (
     OutputField("MagneticFluxPerMass", "b_per_rho", (0, 3, -2, -1, 0),
                 "B / rho, frozen per particle in the ideal-MHD limit"),
     OutputField("GravitationalAccelerations", "grav", _ACC, "Slab self-gravity g (eq. 17)"),
+    OutputField("SmoothingLengthsIon", "h_x", _LEN, "Smoothing lengths for ion neighbours"),
+    OutputField("IonDensities", "rho_i", _RHO, "Ion density at the neutrals, ionisation law (eq. 4)"),
+    OutputField("DriftVelocities", "v_d", _VEL, "Drift velocity v_i - v_n interpolated from the ions"),
+    OutputField("DragAccelerations", "a_drag", _ACC, "Ion-neutral drag gamma_AD rho_i v_d (eq. 11)"),
+    OutputField("AmbipolarHeatingRates", "heat_ad", (0, 2, -3, 0, 0),
+                "Ambipolar drift heating gamma_AD rho_i v_d^2 per unit mass (eq. 28)"),
 )
 
-_PART_GROUPS = {"PartType0": "NeutralParticles"}
+#: Ion (PartType1) datasets.
+ION_OUTPUT = (
+    OutputField("Coordinates", "z", _LEN, "Ion positions; z in column 0 (1D slab)", True),
+    OutputField("Velocities", "v", _VEL, "Ion velocities, eq. 13 (neutral velocity + drift)", True),
+    OutputField("Masses", "m", (1, -2, 0, 0, 0), "Ion masses (column densities), updated by eq. 5"),
+    OutputField("Densities", "rho_i", _RHO, "Ion densities from the ionisation law (eq. 4)"),
+    OutputField("SummationDensities", "rho_sum", _RHO, "Ion summation densities (eq. 6)"),
+    OutputField("NeutralDensities", "rho_n", _RHO, "Neutral density at the ions (SPH interpolation)"),
+    OutputField("SmoothingLengths", "h", _LEN, "Smoothing lengths for ion neighbours"),
+    OutputField("SmoothingLengthsNeutral", "h_x", _LEN, "Smoothing lengths for neutral neighbours"),
+    OutputField("MagneticFluxDensities", "B", (1, 0, -2, -1, 0), "Magnetic flux density"),
+    OutputField("MagneticFluxes", "phi", (1, 1, -2, -1, 0),
+                "Magnetic flux carried per ion, m B / rho_i (per unit length along the field)"),
+    OutputField("DriftVelocities", "v_d", _VEL, "Drift velocity v_i - v_n (eq. 10 or 7)"),
+    OutputField("NeutralVelocities", "v_n", _VEL, "Neutral velocity at the ions (SPH interpolation)"),
+    OutputField("SoundSpeeds", "c", _VEL, "Sound speed at the ions"),
+    OutputField("InductionRates", "dBdt", (1, 0, -3, -1, 0), "dB/dt of eq. 14"),
+    OutputField("ParticleIDs", "ids", _NONE, "Unique ion identifiers (>= 1)"),
+    OutputField("BaredFlags", "bared", _NONE, "1 for ions with no neutral neighbour (boundary)"),
+)
+
+_PART_GROUPS = {"PartType0": "NeutralParticles", "PartType1": "IonParticles"}
 
 #: The arrays a snapshot restores exactly (the rest is recomputed from them).
 RESTART_ATTRS = tuple(f.attr for f in NEUTRAL_OUTPUT if f.attr != "temperature")
@@ -207,13 +235,14 @@ def _write_field(grp, f: OutputField, values: np.ndarray) -> None:
 
 
 def write_snapshot(path, cfg: Config, t: float, step: int, dt: float, neutrals, eos,
-                   extra_header: dict | None = None) -> Path:
+                   ions=None, extra_header: dict | None = None) -> Path:
     """Write one snapshot atomically (temporary name, then rename)."""
     path = Path(path)
     tmp = path.with_name(path.name + ".tmp")
     arrays = {a: getattr(neutrals, a) for a in RESTART_ATTRS}
     arrays["temperature"] = eos.temperature(neutrals.u)
     n0 = neutrals.n
+    n1 = ions.n if ions is not None else 0
     box = cfg.boundary.zmax - cfg.boundary.zmin
     with h5py.File(tmp, "w", track_order=True) as fh:
         hdr = fh.create_group("Header")
@@ -223,8 +252,8 @@ def write_snapshot(path, cfg: Config, t: float, step: int, dt: float, neutrals, 
         hdr.attrs["Dimension"] = np.array([1], dtype=np.int32)
         hdr.attrs["BoxSize"] = np.array([box])
         hdr.attrs["BoxLower"] = np.array([cfg.boundary.zmin])
-        hdr.attrs["NumPart_ThisFile"] = np.array([n0, 0, 0, 0, 0, 0, 0], dtype=np.int64)
-        hdr.attrs["NumPart_Total"] = np.array([n0, 0, 0, 0, 0, 0, 0], dtype=np.int64)
+        hdr.attrs["NumPart_ThisFile"] = np.array([n0, n1, 0, 0, 0, 0, 0], dtype=np.int64)
+        hdr.attrs["NumPart_Total"] = np.array([n0, n1, 0, 0, 0, 0, 0], dtype=np.int64)
         hdr.attrs["NumPart_Total_HighWord"] = np.zeros(7, dtype=np.int64)
         hdr.attrs["MassTable"] = np.zeros(7)
         hdr.attrs["NumFilesPerSnapshot"] = np.array([1], dtype=np.int32)
@@ -250,8 +279,13 @@ def write_snapshot(path, cfg: Config, t: float, step: int, dt: float, neutrals, 
             _write_field(grp, f, np.asarray(arrays[f.attr]))
         grp["InternalEnergy"] = h5py.SoftLink("/PartType0/InternalEnergies")
         grp["SmoothingLength"] = h5py.SoftLink("/PartType0/SmoothingLengths")
+        if ions is not None:
+            igrp = fh.create_group("PartType1")
+            for f in ION_OUTPUT:
+                _write_field(igrp, f, np.asarray(getattr(ions, f.attr)))
         for alias_of, alias in _PART_GROUPS.items():
-            fh[alias] = h5py.SoftLink("/" + alias_of)
+            if alias_of in fh:
+                fh[alias] = h5py.SoftLink("/" + alias_of)
     os.replace(tmp, path)
     return path
 
@@ -271,6 +305,7 @@ class Snapshot:
     config: Config
     neutrals: dict
     header: dict
+    ions: dict | None = None
 
     @property
     def z(self):
@@ -294,10 +329,8 @@ def read_snapshot(path) -> Snapshot:
                 raise SnapshotError(f"{path}: not a slabsph snapshot (missing Header, Parameters or PartType0)")
             hdr = {k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in fh["Header"].attrs.items()}
             toml_text = fh["Parameters"].attrs["ResolvedConfigTOML"]
-            neutrals = {}
-            for f in NEUTRAL_OUTPUT:
-                data = fh["PartType0"][f.name][...]
-                neutrals[f.attr] = data[:, 0].copy() if f.vector else data
+            neutrals = _read_group(fh["PartType0"], NEUTRAL_OUTPUT)
+            ions = _read_group(fh["PartType1"], ION_OUTPUT) if "PartType1" in fh else None
         cfg = load_config(tomllib.loads(toml_text), name=str(path))
         time, step, dt = float(hdr["Time"][0]), int(hdr["Step"][0]), float(hdr["TimeStep"][0])
     except SnapshotError:
@@ -306,7 +339,15 @@ def read_snapshot(path) -> Snapshot:
         # h5py reports damaged metadata as KeyError/RuntimeError/OSError; a damaged embedded
         # config as TOMLDecodeError/ConfigError (ValueErrors); a missing header attribute as KeyError
         raise SnapshotError(f"{path}: damaged or incomplete snapshot ({type(exc).__name__}: {exc})") from None
-    return Snapshot(path, time, step, dt, cfg, neutrals, hdr)
+    return Snapshot(path, time, step, dt, cfg, neutrals, hdr, ions)
+
+
+def _read_group(grp, table) -> dict:
+    out = {}
+    for f in table:
+        data = grp[f.name][...]
+        out[f.attr] = data[:, 0].copy() if f.vector else data
+    return out
 
 
 # --------------------------------------------------------------------------------------

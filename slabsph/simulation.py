@@ -25,10 +25,12 @@ from .errors import SimulationError
 from .diagnostics import EV_COLUMNS, global_quantities
 from .integrate import INTEGRATORS
 from .physics.eos import EquationOfState
+from .physics.ionisation import IonisationLaw
 from .physics.neutral import HydroParams, NeutralHydro
+from .physics.twofluid import TwoFluid, TwoFluidParams
 from .problems import initial_conditions
-from .state import Clock, ParticleSet
-from .timestep import neutral_timestep
+from .state import Clock, IonSet, ParticleSet
+from .timestep import ion_timestep, neutral_timestep
 
 #: Relative tolerance for "the clock has reached an output time".
 _TIME_EPS = 1e-12
@@ -53,7 +55,7 @@ class Simulation:
     """One run of a configuration: particles, physics modules, clock and outputs."""
 
     def __init__(self, cfg: Config, neutrals: ParticleSet | None = None, clock: Clock | None = None,
-                 surface_pressure: float = 0.0):
+                 surface_pressure: float = 0.0, ions: IonSet | None = None):
         self.cfg = cfg
         if cfg.run.threads > 0:
             numba.set_num_threads(min(cfg.run.threads, numba.config.NUMBA_NUM_THREADS))
@@ -64,15 +66,25 @@ class Simulation:
         self.hydro = NeutralHydro(self.hydro_params, self.boundary, self.eos,
                                   ideal_mhd=cfg.magnetic.model == "ideal",
                                   G=cfg.gravity.G if cfg.gravity.enabled else 0.0)
+        self.twofluid = None
+        if cfg.magnetic.model == "two_fluid":
+            self.twofluid = TwoFluid(TwoFluidParams.from_config(cfg),
+                                     IonisationLaw.from_config(cfg.ionisation), self.boundary)
         self._advance = INTEGRATORS[cfg.run.integrator]
         self.clock = clock or Clock()
+        self.ions = ions
+        self._initial_evaluation = neutrals is None
         if neutrals is None:
             ic = initial_conditions(cfg, self.eos)
             surface_pressure = ic.pop("surface_pressure", 0.0)
+            ion_ic = ic.pop("ions", None)
             self._set_external_pressure(surface_pressure)
-            neutrals = ParticleSet.from_arrays(**ic, ids=np.arange(1, len(ic["z"]) + 1),
-                                               alpha=self.hydro_params.initial_alpha())
-            self.neutrals = neutrals
+            self.neutrals = ParticleSet.from_arrays(**ic, ids=np.arange(1, len(ic["z"]) + 1),
+                                                    alpha=self.hydro_params.initial_alpha())
+            self.neutrals.h_x[:] = self.neutrals.h
+            if self.twofluid is not None:
+                self.ions = IonSet.from_arrays(**ion_ic, ids=np.arange(1, len(ion_ic["z"]) + 1))
+                self.ions.h_x[:] = np.interp(self.ions.z, self.neutrals.z, self.neutrals.h)
             self.evaluate(self.neutrals)
             self.hydro.update_alpha(self.neutrals, 0.0, have_history=False)
             self.clock.dt = self.timestep()
@@ -104,13 +116,24 @@ class Simulation:
         snap = output.read_snapshot(path)
         cfg = cfg or snap.config
         ps = ParticleSet.from_arrays(**{k: v for k, v in snap.neutrals.items() if k in ParticleSet.fields})
+        ions = None
+        if snap.ions is not None:
+            ions = IonSet.from_arrays(**{k: v for k, v in snap.ions.items() if k in IonSet.fields})
         return cls(cfg, neutrals=ps, clock=Clock(snap.time, snap.step, snap.dt),
-                   surface_pressure=float(snap.header.get("ExternalPressure", [0.0])[0]))
+                   surface_pressure=float(snap.header.get("ExternalPressure", [0.0])[0]), ions=ions)
 
     # -- physics ---------------------------------------------------------------------
     def evaluate(self, ps: ParticleSet) -> None:
-        """Every rate of the particle set at its current positions, velocities, energies."""
-        self.hydro.evaluate(ps)
+        """Every rate of both species at their current positions, velocities, energies."""
+        if self.twofluid is None:
+            self.hydro.evaluate(ps)
+        else:
+            self.hydro.evaluate(ps, coupling=self._couple_ions)
+
+    def _couple_ions(self, ps, layout):
+        self.twofluid.evaluate(ps, self.ions, layout, initial=self._initial_evaluation)
+        self._initial_evaluation = False
+        return ps.a_drag
 
     def timestep(self) -> float:
         ps = self.neutrals
@@ -118,6 +141,8 @@ class Simulation:
         v_alfven = ps.B / np.sqrt(ps.rho) if self.hydro.ideal_mhd else None
         dt = neutral_timestep(tcfg.criteria, tcfg.courant, ps.h, ps.v, ps.c, ps.acc, ps.alpha,
                               self.hydro_params.beta_over_alpha, ps.mu_max, v_alfven)
+        if self.ions is not None:
+            dt = min(dt, ion_timestep(tcfg.criteria, tcfg.courant, self.ions, self.cfg.ambipolar.gamma_ad))
         return min(dt, tcfg.dt_max)
 
     @property
@@ -129,7 +154,16 @@ class Simulation:
         dt = self.clock.dt if dt is None else dt
         if not np.isfinite(dt) or dt <= 0.0:
             raise SimulationError(f"invalid time step {dt!r} at t = {self.clock.t}")
-        self._advance(self.neutrals, dt, self.evaluate, not self.eos.isothermal)
+        frozen = self.cfg.particles.freeze_neutrals
+        if self.ions is not None:
+            # ions have no inertia: they move with the velocity of eq. (13) at the step start
+            self.ions.z += dt * self.ions.v
+            if self.cfg.ambipolar.induction == "eq14":
+                self.ions.B += dt * self.ions.dBdt
+        if frozen:
+            self.evaluate(self.neutrals)
+        else:
+            self._advance(self.neutrals, dt, self.evaluate, not self.eos.isothermal)
         self.hydro.update_alpha(self.neutrals, dt, self._have_history)
         self._have_history = True
         self.clock.t += dt
@@ -139,7 +173,8 @@ class Simulation:
 
     def diagnostics(self) -> dict:
         return global_quantities(self.clock.t, self.clock.dt, self.clock.step, self.neutrals,
-                                 G=self.hydro.G, boundary=self.boundary, p_ext=self.p_ext)
+                                 G=self.hydro.G, boundary=self.boundary, p_ext=self.p_ext,
+                                 ions=self.ions)
 
     # -- the run loop -----------------------------------------------------------------
     def run(self, outdir: str | Path | None = None, write: bool = True,
@@ -198,7 +233,7 @@ class Simulation:
     def _write_snapshot(self, outdir: Path, index: int) -> Path:
         path = output.snapshot_path(outdir, self.cfg.output.prefix, index)
         return output.write_snapshot(path, self.cfg, self.clock.t, self.clock.step, self.clock.dt,
-                                     self.neutrals, self.eos, extra_header={"OutputIndex": index,
+                                     self.neutrals, self.eos, ions=self.ions, extra_header={"OutputIndex": index,
                                                    "ExternalPressure": np.array([self.p_ext])})
 
 

@@ -18,13 +18,24 @@ NEUTRAL_FIELDS = (
     # derived by the derivative evaluation
     "rho", "omega", "p", "c", "divv", "acc", "dudt", "mu_max", "h_iter",
     "B", "grav",
+    # two-fluid coupling: h for ion neighbours, ion density (eq. 4), drift interpolated
+    # from the ions, drag acceleration (eq. 11), ambipolar heating rate (eq. 28)
+    "h_x", "rho_i", "v_d", "a_drag", "heat_ad",
 )
 
-_INT_FIELDS = {"ids": np.int64, "h_iter": np.int64}
+#: Per-particle arrays of the ions (massless in the dynamics: no inertia, eq. 13).
+ION_FIELDS = (
+    # evolved state: position, mass (updated by eq. 5), magnetic flux carried, B (eq14 mode)
+    "z", "m", "phi", "B", "ids",
+    # derived: h for ions and for neutrals, densities, velocities, drift, induction rate
+    "h", "h_x", "rho_n", "rho_i", "rho_sum", "v", "v_n", "c", "v_d", "dBdt", "bared",
+)
+
+_INT_FIELDS = {"ids": np.int64, "h_iter": np.int64, "bared": np.int64}
 
 
 class ParticleSet:
-    """Structure of arrays for one particle species (neutrals)."""
+    """Structure of arrays for one particle species (the neutrals; see :class:`IonSet`)."""
 
     fields = NEUTRAL_FIELDS
 
@@ -57,10 +68,16 @@ class ParticleSet:
             self.permute(np.argsort(self.z, kind="stable"))
 
     def copy(self) -> "ParticleSet":
-        new = ParticleSet.__new__(ParticleSet)
+        new = type(self).__new__(type(self))
         for name in self.fields:
             setattr(new, name, getattr(self, name).copy())
         return new
+
+
+class IonSet(ParticleSet):
+    """Structure of arrays for the ions."""
+
+    fields = ION_FIELDS
 
 
 @dataclass

@@ -25,3 +25,21 @@ def neutral_timestep(criteria: str, courant: float, h, v, c, acc, alpha, beta_ov
         signal = signal + v_alfven
     cour = np.min(h / np.maximum(signal, _TINY))
     return courant * min(cour, accel)
+
+
+def ion_timestep(criteria: str, courant: float, ions, gamma_ad: float) -> float:
+    """Ion limits. ``paper``: eq. (33) with the ion Alfven speed ``B / sqrt(mu0 rho_i)`` and
+    the smallest of the ion's smoothing lengths. ``physical``: the fast signal speed of
+    the coupled fluid, ``h / (c_s + v_A,n + |v|)`` with ``v_A,n = B / sqrt(mu0 rho_n)``, and
+    the ambipolar-diffusion limit ``h^2 / eta_AD``, ``eta_AD = B^2 / (mu0 gamma_AD rho_i rho_n)``.
+    """
+    h = np.minimum(ions.h, ions.h_x)
+    if criteria == "paper":
+        v_a = np.abs(ions.B) / np.sqrt(ions.rho_i)
+        return courant * float(min(np.min(h / np.maximum(v_a, _TINY)),
+                                   np.min(h / np.maximum(np.abs(ions.v), _TINY))))
+    v_an = np.abs(ions.B) / np.sqrt(ions.rho_n)
+    signal = np.min(h / np.maximum(ions.c + v_an + np.abs(ions.v), _TINY))
+    eta_ad = ions.B**2 / (gamma_ad * ions.rho_i * ions.rho_n)
+    diffusion = np.min(h * h / np.maximum(eta_ad, _TINY))
+    return courant * float(min(signal, diffusion))

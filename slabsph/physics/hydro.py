@@ -101,40 +101,6 @@ def density_h_kernel(z, m, v, h, first, last, eta, tol, max_iter,
         divv[i] = -acc / (om * rho_s)
 
 
-@njit(cache=True)
-def interaction_ranges(z, h, lo, hi):
-    """Index ranges ``[lo_i, hi_i)`` holding every j with ``|z_ij| < 2 max(h_i, h_j)``.
-
-    Gather ranges (``|z_ij| < 2 h_i``) come from binary searches on the sorted positions;
-    they are widened to the scatter side (``|z_ij| < 2 h_j``) with a prefix maximum of the
-    gather ends and a suffix minimum of the gather starts, two O(N) sweeps, so that pair
-    loops are symmetric: j sees i whenever i sees j. Pairs inside the range but outside
-    both supports carry zero kernel weight and are skipped by the pair loops.
-    """
-    n = z.shape[0]
-    g_lo = np.empty(n, dtype=np.int64)
-    g_hi = np.empty(n, dtype=np.int64)
-    for i in range(n):
-        g_lo[i] = np.searchsorted(z, z[i] - SUPPORT * h[i], side="right")
-        g_hi[i] = np.searchsorted(z, z[i] + SUPPORT * h[i], side="left")
-    # lo_i = min(g_lo_i, first j with g_hi_j > i); that j never decreases with i
-    j = 0
-    run_max = -1  # max of g_hi over indices < j
-    for i in range(n):
-        while j <= i and max(run_max, g_hi[j]) <= i:
-            run_max = max(run_max, g_hi[j])
-            j += 1
-        lo[i] = min(g_lo[i], j)
-    # hi_i = max(g_hi_i, 1 + last j with g_lo_j <= i); that j never increases as i falls
-    j = n - 1
-    run_min = n + 1  # min of g_lo over indices > j
-    for i in range(n - 1, -1, -1):
-        while j >= i and min(run_min, g_lo[j]) > i:
-            run_min = min(run_min, g_lo[j])
-            j -= 1
-        hi[i] = max(g_hi[i], j + 1)
-
-
 @njit(cache=True, inline="always")
 def monaghan_pi(dz, dv, hbar, cbar, rhobar, alpha, beta, eps):
     """Monaghan artificial viscosity, eqs. (8)-(9): returns (Pi_ij, mu_ij); 0 if receding."""

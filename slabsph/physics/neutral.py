@@ -24,6 +24,7 @@ import numpy as np
 from ..errors import SmoothingLengthError
 from ..boundary import boundary_bands, extrapolate_linear
 from ..kernels import SUPPORT
+from ..neighbours import pair_ranges
 from . import gravity, hydro
 
 _SWITCH_CODES = {"constant": 0, "morris_monaghan": 1, "cullen_dehnen": 2}
@@ -69,11 +70,18 @@ class NeutralHydro:
         self.G = G
         self.layout = None
 
-    def evaluate(self, ps) -> None:
-        """Every rate of the neutrals at their current positions, velocities, energies."""
+    def evaluate(self, ps, coupling=None) -> None:
+        """Every rate of the neutrals at their current positions, velocities, energies.
+
+        ``coupling(ps, layout)``, if given, runs after the densities and returns an extra
+        acceleration (the ion-neutral drag) added before the boundary extrapolation.
+        """
         self.boundary.wrap(ps.z)
         self.density(ps)
+        extra = coupling(ps, self.layout) if coupling is not None else None
         self.forces(ps)
+        if extra is not None:
+            ps.acc += extra
         if self.boundary.kind == "extrapolate":
             self.extrapolate_boundary_rates(ps)
         if self.G > 0.0:
@@ -87,7 +95,7 @@ class NeutralHydro:
     def density(self, ps) -> None:
         """Summation density and h of every particle, plus grad-h factor and div v."""
         ps.sort_by_position()
-        width = 1.25 * SUPPORT * float(np.max(ps.h))
+        width = 1.25 * SUPPORT * float(max(np.max(ps.h), np.max(ps.h_x)))
         prm = self.params
         for _attempt in range(8):
             lay = self.boundary.ghosts(ps.z, width)
@@ -138,7 +146,7 @@ class NeutralHydro:
         h = lay.extend(ps.h)
         lo = np.empty(lay.n_ext, dtype=np.int64)
         hi = np.empty(lay.n_ext, dtype=np.int64)
-        hydro.interaction_ranges(z, h, lo, hi)
+        pair_ranges(z, h, z, h, lo, hi)
         acc = np.zeros(lay.n_ext)
         dudt = np.zeros(lay.n_ext)
         mu_max = np.zeros(lay.n_ext)
@@ -162,8 +170,8 @@ class NeutralHydro:
         bands = boundary_bands(ps.z, ps.h, self.boundary.band, self.boundary.fit_particles)
         sigma = np.cumsum(ps.m) - 0.5 * ps.m
         for band, fit in bands:
-            extrapolate_linear(sigma, ps.acc, band, fit)
-            extrapolate_linear(sigma, ps.dudt, band, fit)
+            for rate in (ps.acc, ps.dudt, ps.v_d, ps.heat_ad):
+                extrapolate_linear(sigma, rate, band, fit)
 
     # -- viscosity switch ------------------------------------------------------------
     def update_alpha(self, ps, dt: float, have_history: bool) -> None:

@@ -6,13 +6,15 @@ initial smoothing-length guess ``h``; the density and h are then solved by the S
 
 from __future__ import annotations
 
-from . import jeans, slab, sod, soundwave
+from . import ad_diffusion, ad_wave, jeans, slab, sod, soundwave
 
 _SETUPS = {
     "sod": sod.setup,
     "soundwave": soundwave.setup,
     "slab": slab.setup,
     "jeans": jeans.setup,
+    "ad_diffusion": ad_diffusion.setup,
+    "ad_wave": ad_wave.setup,
 }
 
 

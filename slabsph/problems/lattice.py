@@ -20,3 +20,11 @@ def sine_perturbed_lattice(cfg):
     z0 = zmin + (np.arange(n) + 0.5) * dz
     z = z0 + prm.amplitude / k * np.cos(k * z0)
     return z, dz, k, prm.amplitude * np.sin(k * z)
+
+
+def uniform_lattice(cfg, n):
+    """``n`` equally spaced positions in the box: ``(z, dz, k)`` with k of the box's modes."""
+    zmin, zmax = cfg.boundary.zmin, cfg.boundary.zmax
+    dz = (zmax - zmin) / n
+    k = 2.0 * np.pi * cfg.problem.wavelengths / (zmax - zmin)
+    return zmin + (np.arange(n) + 0.5) * dz, dz, k

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from slabsph.physics.hydro import interaction_ranges
+from slabsph.neighbours import pair_ranges
 
 
 def _inputs(kind, n, rng):
@@ -28,7 +28,7 @@ def test_ranges_match_brute_force(kind):
     z, h = _inputs(kind, n, rng)
     lo = np.empty(n, dtype=np.int64)
     hi = np.empty(n, dtype=np.int64)
-    interaction_ranges(z, h, lo, hi)
+    pair_ranges(z, h, z, h, lo, hi)
     r = np.abs(z[:, None] - z[None, :])
     brute = r < 2.0 * np.maximum(h[:, None], h[None, :])
     missing = 0
@@ -44,3 +44,35 @@ def test_ranges_match_brute_force(kind):
     for i in range(n):
         found[i, lo[i]:hi[i]] = True
     assert np.array_equal(found & brute, brute), "pair search is not symmetric"
+
+
+@pytest.mark.parametrize("kind", ["random", "clustered", "sorted"])
+def test_cross_species_ranges_match_brute_force(kind):
+    rng = np.random.default_rng(11)
+    zs, hs = _inputs(kind, 400, rng)
+    zt, ht = _inputs("random", 300, rng)
+    zt = rng.permutation(zt)  # targets need not be sorted
+    lo = np.empty(zt.size, dtype=np.int64)
+    hi = np.empty(zt.size, dtype=np.int64)
+    pair_ranges(zt, ht, zs, hs, lo, hi)
+    brute = np.abs(zt[:, None] - zs[None, :]) < 2.0 * np.maximum(ht[:, None], hs[None, :])
+    for t in range(zt.size):
+        idx = np.nonzero(brute[t])[0]
+        assert np.all((idx >= lo[t]) & (idx < hi[t])), f"target {t}: neighbours outside its range"
+        if idx.size:
+            assert lo[t] == idx[0] and hi[t] == idx[-1] + 1, f"target {t}: range not tight"
+
+
+def test_number_density_h_keeps_the_neighbour_number():
+    from slabsph.neighbours import number_density_h
+    n = 200
+    zs = (np.arange(-20, n + 20) + 0.5) / n
+    h = np.full(zs.size, 1.0 / n)
+    dens = np.empty(zs.size)
+    it = np.zeros(zs.size, dtype=np.int64)
+    number_density_h(zs, zs, 20, 20 + n, h, 1.2, 1e-10, 50, dens, it)
+    inner = slice(20, 20 + n)
+    assert np.all(it[inner] > 0), "number-density h solve failed"
+    # lattice: the M4 number density is n (1 + 0.176%) at h = 1.2 / n (as for the density)
+    err = np.max(np.abs(dens[inner] / n - 1.00176))
+    assert err < 1e-5, f"number density off by {err:.2e}"

@@ -1,0 +1,166 @@
+"""Two-fluid SPH kernels: ion-neutral interpolation, drift velocity, induction (paper section II).
+
+Pair sums across and within species use the symmetrised kernel
+``W_12 = (W(r, h_1) + W(r, h_2)) / 2`` (Hernquist & Katz 1989), where ``h_1`` is the
+smoothing length particle 1 uses for neighbours of particle 2's kind. Sources are
+z-sorted; ``lo``/``hi`` come from :func:`slabsph.neighbours.pair_ranges`. Each target
+gathers its own sums, so the ``prange`` loops are race-free and thread-count independent.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit, prange
+
+from ..kernels import SUPPORT, dwdr_m4, w_m4
+from .hydro import monaghan_pi
+
+
+@njit(cache=True, parallel=True)
+def symmetric_sum(zt, ht, first, last, zs, hs, ws, lo, hi, out):
+    """``out_t = sum_s w_s W_ts`` (e.g. eq. 3's neutral density at the ions with ``w = m``)."""
+    for t in prange(first, last):
+        acc = 0.0
+        for s in range(lo[t], hi[t]):
+            r = abs(zt[t] - zs[s])
+            acc += ws[s] * 0.5 * (w_m4(r, ht[t]) + w_m4(r, hs[s]))
+        out[t] = acc
+
+
+@njit(cache=True, parallel=True)
+def shepard_interpolate(zt, ht, first, last, zs, hs, vol, fs, lo, hi, out):
+    """Normalised SPH interpolation ``sum_s V_s f_s W_ts / sum_s V_s W_ts``.
+
+    With ``V = m / rho`` of the neutrals this is the neutral velocity at the ions of
+    eq. (13); the normalisation keeps a uniform flow exactly uniform (no spurious drift
+    from the kernel's 0.2% summation bias). Targets without sources get NaN.
+    """
+    for t in prange(first, last):
+        num = 0.0
+        den = 0.0
+        for s in range(lo[t], hi[t]):
+            r = abs(zt[t] - zs[s])
+            w = vol[s] * 0.5 * (w_m4(r, ht[t]) + w_m4(r, hs[s]))
+            num += w * fs[s]
+            den += w
+        out[t] = num / den if den > 0.0 else np.nan
+
+
+@njit(cache=True, parallel=True)
+def gather_sum(z, h, first, last, w, lo, hi, out):
+    """``out_a = sum_b w_b W(|z_ab|, h_a)``: the ion summation density of eq. (6) (w = m)."""
+    for a in prange(first, last):
+        acc = 0.0
+        for b in range(lo[a], hi[a]):
+            acc += w[b] * w_m4(abs(z[a] - z[b]), h[a])
+        out[a] = acc
+
+
+@njit(cache=True, parallel=True)
+def drift_kernel(z, h, m, rho_i, B, v, c, lo, hi, first, last, form, alpha_s, beta_s, eps,
+                 correct, out_mag, out_visc, out_diag):
+    """Ion force per unit ion mass, magnetic and viscous parts; ``v_d = (mag + visc) / (gamma_AD rho_n)``.
+
+    ``form`` 10 (default, "density inside the operator"), eq. (10):
+    ``-(1/(2 mu0 rho_i,a)) sum_b (m_b/rho_i,b)(B_b^2 - B_a^2) dW_ab - rho_i,a sum_b (m_b/rho_i,b) Pi_ab dW_ab``;
+    ``form`` 7, eq. (7): ``-(1/(mu0 rho_i,a)) sum_b (m_b/rho_i,b) B_b B_a dW_ab - sum_b m_b Pi_ab dW_ab``.
+    ``Pi_ab`` is the ion artificial viscosity of eqs. (8)-(9) with ion densities and the
+    ion velocities ``v``; ``c`` the sound speed at the ions. ``alpha_s = beta_s = 0`` skips it.
+    ``correct``: divide the magnetic gradient sum by its discrete first moment
+    ``-sum_b V_b z_ab dW_ab``, which makes it exact for linear fields (Price 2012, sec. 2.3);
+    on a lattice with ``h = 1.2 dz`` the plain M4 gradient is 2.2% too steep.
+    ``out_diag`` is ``-d(visc_a)/d(v_a) >= 0``, the self coefficient of the viscous term, for
+    its linearised implicit treatment (see :class:`slabsph.physics.twofluid.TwoFluid`).
+    """
+    with_visc = alpha_s > 0.0 or beta_s > 0.0
+    for a in prange(first, last):
+        mag = 0.0
+        visc = 0.0
+        diag = 0.0
+        moment = 0.0
+        for b in range(lo[a], hi[a]):
+            if b == a:
+                continue
+            dz = z[a] - z[b]
+            r = abs(dz)
+            if r >= SUPPORT * h[a] and r >= SUPPORT * h[b]:
+                continue
+            s = 1.0 if dz > 0.0 else -1.0
+            dw = 0.5 * (dwdr_m4(r, h[a]) + dwdr_m4(r, h[b])) * s
+            vol_b = m[b] / rho_i[b]
+            moment -= vol_b * dz * dw
+            pi_ab = 0.0
+            dpi_dva = 0.0
+            if with_visc:
+                hbar = 0.5 * (h[a] + h[b])
+                cbar = 0.5 * (c[a] + c[b])
+                rhobar = 0.5 * (rho_i[a] + rho_i[b])
+                pi_ab, mu_pos = monaghan_pi(dz, v[a] - v[b], hbar, cbar, rhobar, alpha_s, beta_s, eps)
+                if pi_ab != 0.0:
+                    dpi_dva = (-alpha_s * cbar - 2.0 * beta_s * mu_pos) / rhobar \
+                        * hbar * dz / (dz * dz + eps * hbar * hbar)
+            if form == 10:
+                mag += vol_b * (B[b] * B[b] - B[a] * B[a]) * dw
+                visc += vol_b * pi_ab * dw
+                diag += vol_b * dpi_dva * dw
+            else:
+                mag += vol_b * B[b] * B[a] * dw
+                visc += m[b] * pi_ab * dw
+                diag += m[b] * dpi_dva * dw
+        if correct and moment > 0.0:
+            mag /= moment
+        if form == 10:
+            out_mag[a] = -0.5 * mag / rho_i[a]
+            out_visc[a] = -rho_i[a] * visc
+            out_diag[a] = rho_i[a] * diag
+        else:
+            out_mag[a] = -mag / rho_i[a]
+            out_visc[a] = -visc
+            out_diag[a] = diag
+
+
+@njit(cache=True, parallel=True)
+def induction_kernel(z, h, m, rho_i, B, v, lo, hi, first, last, correct, out):
+    """Eq. (14): ``dB_a/dt = sum_b (m_b / rho_i,b) B_a v_ab dW_ab/dz_a`` (ideal, following the ions),
+    optionally normalised by the gradient's discrete first moment as in :func:`drift_kernel`."""
+    for a in prange(first, last):
+        acc = 0.0
+        moment = 0.0
+        for b in range(lo[a], hi[a]):
+            if b == a:
+                continue
+            dz = z[a] - z[b]
+            r = abs(dz)
+            s = 1.0 if dz > 0.0 else -1.0
+            dw = 0.5 * (dwdr_m4(r, h[a]) + dwdr_m4(r, h[b])) * s
+            acc += m[b] / rho_i[b] * (v[a] - v[b]) * dw
+            moment -= m[b] / rho_i[b] * dz * dw
+        if correct and moment > 0.0:
+            acc /= moment
+        out[a] = B[a] * acc
+
+
+@njit(cache=True, parallel=True)
+def neville_interpolate(zq, zs, fs, npts, out):
+    """Polynomial interpolation of ``fs(zs)`` at ``zq`` through the ``npts`` nearest sorted
+    sources (Neville's algorithm, Press et al. 1992 section 3.1), as the paper does for
+    the drift velocity at the neutrals. Near the ends the window is shifted inwards.
+    """
+    ns = zs.shape[0]
+    k = min(npts, ns)
+    for q in prange(zq.shape[0]):
+        j = np.searchsorted(zs, zq[q])
+        start = j - k // 2
+        if start < 0:
+            start = 0
+        if start > ns - k:
+            start = ns - k
+        p = np.empty(k)
+        for i in range(k):
+            p[i] = fs[start + i]
+        for level in range(1, k):
+            for i in range(k - level):
+                za = zs[start + i]
+                zb = zs[start + i + level]
+                p[i] = ((zq[q] - zb) * p[i] + (za - zq[q]) * p[i + 1]) / (za - zb)
+        out[q] = p[0]

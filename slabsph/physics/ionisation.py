@@ -1,0 +1,48 @@
+"""Ionisation equilibrium: the ion density from the neutral density (paper eqs. 2 and 4).
+
+* ``seed``: ``rho_i = epsilon rho^(1/2) (1 + epsilon' rho^(-5/2))`` (eq. 4 in code units,
+  ``epsilon = 1.8e-9``, ``epsilon' = 3.5e-17``; Fiedler & Mouschovias 1992);
+* ``constant``: ``rho_i = C``;
+* ``power``: ``rho_i = C rho^nu``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+_LAWS = {"seed": 0, "constant": 1, "power": 2}
+
+
+@dataclass(frozen=True)
+class IonisationLaw:
+    code: int
+    epsilon: float
+    epsilon_prime: float
+    C: float
+    nu: float
+
+    @classmethod
+    def from_config(cls, icfg) -> "IonisationLaw":
+        return cls(_LAWS[icfg.law], icfg.epsilon, icfg.epsilon_prime, icfg.C, icfg.nu)
+
+    def __call__(self, rho):
+        """Ion density at neutral density ``rho`` (array)."""
+        rho = np.ascontiguousarray(rho, dtype=np.float64)
+        out = np.empty_like(rho)
+        ion_density(rho, self.code, self.epsilon, self.epsilon_prime, self.C, self.nu, out)
+        return out
+
+
+@njit(cache=True)
+def ion_density(rho, law, eps, eps_prime, C, nu, out):
+    """Fill ``out`` with the equilibrium ion density of eq. (4) or a test law."""
+    for i in range(rho.shape[0]):
+        if law == 0:
+            out[i] = eps * np.sqrt(rho[i]) * (1.0 + eps_prime * rho[i] ** -2.5)
+        elif law == 1:
+            out[i] = C
+        else:
+            out[i] = C * rho[i] ** nu

@@ -1,0 +1,212 @@
+"""Ion-neutral coupling: the two-fluid SPH of the paper's section II, in its fixed order.
+
+After the neutral densities (eq. 3) are known, :meth:`TwoFluid.evaluate`
+
+1. sorts the ions, builds their ghosts, and solves the smoothing lengths that keep a
+   fixed neighbour number: ions among ions, ions among neutrals, neutrals among ions;
+2. interpolates the neutral density (SPH summation), velocity and sound speed at the ions;
+3. sets the ion density from the ionisation law (eq. 4) at both species and updates the
+   ion masses by eq. (5), ``m_a <- m_a rho_i,a / sum_b m_b W_ab``, so that the ion
+   summation density (eq. 6) follows eq. (4);
+4. gets the field: each ion carries a constant magnetic flux ``phi_a`` (the field is
+   frozen into the ions, eq. 24 following the ions; ``induction = "flux"``), so
+   ``B_a = phi_a rho_i,a / m_a`` and the flux ``sum_a m_a B_a / rho_i,a`` is conserved to
+   round-off; with ``induction = "eq14"`` B is integrated with eq. (14) instead;
+5. computes the drift velocity (eq. 10, or eq. 7) with the ion viscosity (eqs. 8-9),
+   the ion velocity (eq. 13) and the induction rate (eq. 14);
+6. interpolates the drift to the neutrals (Neville polynomial through the nearest ions,
+   or SPH) and returns the drag acceleration (eq. 11) and the heating rate (eq. 28).
+
+On a free slab (``extrapolate``) the ions of the surface bands, and bared ions (beyond
+the last neutral, so with no neutral neighbour), get their drift by linear
+extrapolation from the inner ions, as the paper's boundary particles do.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..boundary import _band_size
+from ..errors import SmoothingLengthError
+from ..kernels import SUPPORT
+from ..neighbours import number_density_h, pair_ranges
+from . import ambipolar
+from .ionisation import IonisationLaw
+
+
+@dataclass(frozen=True)
+class TwoFluidParams:
+    gamma_ad: float
+    drift_form: int
+    neutral_drift: str
+    neville_points: int
+    alpha_star: float
+    beta_star: float
+    softening: float
+    induction: str
+    gradient_correction: bool
+    eta: float
+    h_tol: float
+    h_max_iter: int
+
+    @classmethod
+    def from_config(cls, cfg) -> "TwoFluidParams":
+        ad = cfg.ambipolar
+        return cls(ad.gamma_ad, 10 if ad.drift_form == "eq10" else 7, ad.neutral_drift,
+                   ad.neville_points, ad.alpha_star, ad.beta_star, ad.softening, ad.induction,
+                   ad.gradient_correction, cfg.particles.eta, cfg.particles.h_tolerance, cfg.particles.h_max_iterations)
+
+
+def _solve_h(zt, zs, first, last, h, prm, what):
+    n_out = np.empty(zt.shape[0])
+    it = np.zeros(zt.shape[0], dtype=np.int64)
+    number_density_h(zt, zs, first, last, h, prm.eta, prm.h_tol, prm.h_max_iter, n_out, it)
+    if np.any(it[first:last] < 0):
+        bad = first + int(np.argmin(it[first:last]))
+        raise SmoothingLengthError(f"{what}: smoothing length did not converge at z = {zt[bad]:.6g}")
+
+
+def _ranges(zt, ht, zs, hs):
+    lo = np.empty(zt.shape[0], dtype=np.int64)
+    hi = np.empty(zt.shape[0], dtype=np.int64)
+    pair_ranges(zt, ht, zs, hs, lo, hi)
+    return lo, hi
+
+
+class TwoFluid:
+    """Ions, the ionisation law and the drift/drag/induction coupling to the neutrals."""
+
+    def __init__(self, params: TwoFluidParams, law: IonisationLaw, boundary):
+        self.params = params
+        self.law = law
+        self.boundary = boundary
+
+    def evaluate(self, neutrals, ions, neutral_layout, initial: bool = False) -> None:
+        """Fill the ion state and the neutrals' ``rho_i``, ``v_d``, ``a_drag``, ``heat_ad``.
+
+        ``initial``: the set-up evaluation, where the field of ``induction = "eq14"`` runs is
+        initialised from the fluxes the ions were given.
+        """
+        prm = self.params
+        bnd = self.boundary
+        bnd.wrap(ions.z)
+        ions.sort_by_position()
+        ni = ions.n
+
+        # -- ghosts of both species ------------------------------------------------------
+        lay_n = neutral_layout
+        zn = lay_n.extend_position(neutrals.z)
+        width = 1.25 * SUPPORT * float(max(np.max(ions.h), np.max(ions.h_x), np.max(neutrals.h_x)))
+        lay_i = bnd.ghosts(ions.z, width) if bnd.has_ghosts else bnd.ghosts(ions.z, 0.0)
+        zi = lay_i.extend_position(ions.z)
+        real_i = slice(lay_i.first, lay_i.last)
+
+        # -- smoothing lengths (fixed neighbour number) ------------------------------------
+        h_ii = lay_i.extend(ions.h)
+        _solve_h(zi, zi, lay_i.first, lay_i.last, h_ii, prm, "ions among ions")
+        ions.h[:] = h_ii[real_i]
+        h_ii = lay_i.extend(ions.h)
+        _solve_h(ions.z, zn, 0, ni, ions.h_x, prm, "ions among neutrals")
+        _solve_h(neutrals.z, zi, 0, neutrals.n, neutrals.h_x, prm, "neutrals among ions")
+
+        # -- neutral quantities at the ions ------------------------------------------------
+        hxn = lay_n.extend(neutrals.h_x)
+        lo, hi = _ranges(ions.z, ions.h_x, zn, hxn)
+        m_n = lay_n.extend(neutrals.m)
+        vol_n = m_n / lay_n.extend(neutrals.rho)
+        ambipolar.symmetric_sum(ions.z, ions.h_x, 0, ni, zn, hxn, m_n, lo, hi, ions.rho_n)
+        ambipolar.shepard_interpolate(ions.z, ions.h_x, 0, ni, zn, hxn, vol_n,
+                                      lay_n.extend_velocity(neutrals.v), lo, hi, ions.v_n)
+        ambipolar.shepard_interpolate(ions.z, ions.h_x, 0, ni, zn, hxn, vol_n,
+                                      lay_n.extend(neutrals.c), lo, hi, ions.c)
+        ions.rho_i[:] = self.law(ions.rho_n)
+        neutrals.rho_i[:] = self.law(neutrals.rho)
+
+        # -- boundary bands and bared ions (free slab) --------------------------------------
+        band = np.zeros(ni, dtype=bool)
+        if bnd.kind == "extrapolate":
+            bared = (ions.z < neutrals.z[0]) | (ions.z > neutrals.z[-1])
+            ions.bared[:] = bared
+            n_lo = _band_size(ions.z - ions.z[0], ions.h, bnd.band)
+            n_hi = _band_size((ions.z[-1] - ions.z)[::-1], ions.h[::-1], bnd.band)
+            band[:n_lo] = True
+            band[ni - n_hi:] = True
+            band |= bared
+
+        # -- ion masses (eq. 5) and field ----------------------------------------------------
+        lo_ii, hi_ii = _ranges(zi, h_ii, zi, h_ii)
+        rho_sum = np.empty(zi.shape[0])
+        ambipolar.gather_sum(zi, h_ii, lay_i.first, lay_i.last, lay_i.extend(ions.m), lo_ii, hi_ii,
+                             rho_sum)
+        ions.rho_sum[:] = rho_sum[real_i]
+        update = ~band
+        ions.m[update] *= ions.rho_i[update] / ions.rho_sum[update]
+        if prm.induction == "flux" or initial:
+            ions.B[:] = ions.phi * ions.rho_i / ions.m
+        else:
+            ions.phi[:] = ions.m * ions.B / ions.rho_i
+
+        # -- drift velocity (eq. 10 / eq. 7), ion velocity (eq. 13), induction (eq. 14) ----
+        m_i, rho_i_e, B_e = lay_i.extend(ions.m), lay_i.extend(ions.rho_i), lay_i.extend(ions.B)
+        c_e = lay_i.extend(ions.c)
+        # The ion viscosity depends on the ion velocities, i.e. on the drift itself: it is
+        # evaluated at the predictor v* = v_n + v_d(magnetic) and its self term is treated
+        # implicitly, v_d = (mag + visc(v*) + D v_d*) / (gamma_AD rho_n + D) with
+        # D = -d visc / d v_a. Lagging it by a step, or taking it explicitly, is unstable
+        # once visc dominates the drag on the smallest scales (weak coupling).
+        mag = np.empty(zi.shape[0])
+        visc = np.empty(zi.shape[0])
+        diag = np.empty(zi.shape[0])
+        ambipolar.drift_kernel(zi, h_ii, m_i, rho_i_e, B_e, zi, c_e, lo_ii, hi_ii, lay_i.first,
+                               lay_i.last, prm.drift_form, 0.0, 0.0, prm.softening, prm.gradient_correction,
+                               mag, visc, diag)
+        drag = prm.gamma_ad * ions.rho_n
+        ions.v_d[:] = mag[real_i] / drag
+        if prm.alpha_star > 0.0 or prm.beta_star > 0.0:
+            v_pred = lay_i.extend_velocity(ions.v_n + ions.v_d)
+            mag_real = mag[real_i].copy()
+            ambipolar.drift_kernel(zi, h_ii, m_i, rho_i_e, B_e, v_pred, c_e, lo_ii, hi_ii,
+                                   lay_i.first, lay_i.last, prm.drift_form, prm.alpha_star,
+                                   prm.beta_star, prm.softening, prm.gradient_correction,
+                                   mag, visc, diag)
+            d = diag[real_i]
+            ions.v_d[:] = (mag_real + visc[real_i] + d * ions.v_d) / (drag + d)
+        if band.any():
+            sigma_n = np.cumsum(neutrals.m) - 0.5 * neutrals.m
+            sigma_i = np.interp(ions.z, neutrals.z, sigma_n)
+            self._extrapolate_ion_bands(sigma_i, ions.v_d, band)
+        ions.v[:] = ions.v_n + ions.v_d
+        dbdt = np.empty(zi.shape[0])
+        ambipolar.induction_kernel(zi, h_ii, m_i, rho_i_e, B_e, lay_i.extend_velocity(ions.v),
+                                   lo_ii, hi_ii, lay_i.first, lay_i.last,
+                                   prm.gradient_correction, dbdt)
+        ions.dBdt[:] = dbdt[real_i]
+
+        # -- drift at the neutrals, drag (eq. 11) and heating (eq. 28) --------------------
+        vd_e = lay_i.extend_velocity(ions.v_d)
+        if prm.neutral_drift == "neville":
+            ambipolar.neville_interpolate(neutrals.z, zi, vd_e, prm.neville_points, neutrals.v_d)
+        else:
+            hxi = lay_i.extend(ions.h_x)
+            lo_n, hi_n = _ranges(neutrals.z, neutrals.h_x, zi, hxi)
+            ambipolar.shepard_interpolate(neutrals.z, neutrals.h_x, 0, neutrals.n, zi, hxi,
+                                          m_i / rho_i_e, vd_e, lo_n, hi_n, neutrals.v_d)
+        neutrals.a_drag[:] = prm.gamma_ad * neutrals.rho_i * neutrals.v_d
+        neutrals.heat_ad[:] = prm.gamma_ad * neutrals.rho_i * neutrals.v_d**2
+
+    @staticmethod
+    def _extrapolate_ion_bands(sigma, values, band):
+        """Linear fit of ``values`` over the next inner ions, in the column-mass coordinate."""
+        n = values.shape[0]
+        inner = np.nonzero(~band)[0]
+        if inner.size < 4:
+            raise ValueError("too few interior ions for the boundary extrapolation")
+        k = min(8, inner.size // 2)
+        for fit, sel in ((inner[:k], band & (np.arange(n) < inner[0] + 1)),
+                         (inner[-k:], band & (np.arange(n) > inner[-1] - 1))):
+            x = sigma[fit]
+            xc = x.mean()
+            slope = np.dot(x - xc, values[fit] - values[fit].mean()) / max(np.dot(x - xc, x - xc), 1e-300)
+            values[sel] = values[fit].mean() + slope * (sigma[sel] - xc)
