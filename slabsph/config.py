@@ -33,7 +33,7 @@ class Param:
     """Declaration of one configuration key."""
 
     default: Any
-    kind: str  # "float", "int", "str", "bool", "floats" (list of float), "float3"
+    kind: str  # "float", "int", "str", "bool", "floats" (list of float), "float3", "strings"
     doc: str
     unit: str = ""
     choices: tuple = ()
@@ -48,7 +48,8 @@ def _p(default, kind, doc, unit="", **kw):
 
 
 #: The problems slabsph can set up; each has a section of its own below.
-PROBLEMS = ("sod", "soundwave", "slab", "jeans", "ad_diffusion", "ad_wave")
+PROBLEMS = ("sod", "soundwave", "slab", "jeans", "ad_diffusion", "ad_wave", "cshock",
+            "cooling_box", "thermal_instability")
 
 #: The one documented place for every key, its default, meaning and unit.
 SCHEMA: dict[str, dict[str, Param]] = {
@@ -159,6 +160,30 @@ SCHEMA: dict[str, dict[str, Param]] = {
                                   "drift (eqs. 7/10) and eq. 14 by their discrete first moment, "
                                   "exact for linear fields (the plain M4 sum is 2.2% steep at eta = 1.2)"),
     },
+    "cooling": {
+        "model": _p("none", "str", "net cooling of the energy equation (eq. 20): 'none', or 'seed' = "
+                    "Lambda(rho) (T/10 K)^beta(rho) - Gamma_CR - Gamma_AD (eqs. 21, 28-30)",
+                    choices=("none", "seed")),
+        "log_lambda": _p([-4.48, -0.87, -0.14], "floats", "coefficients of log10 Lambda in powers of "
+                         "x = log10(rho / rho_ref) (eq. 29)", "log10([u]/[t])"),
+        "beta": _p([3.07, -0.11, -0.13], "floats", "coefficients of beta in powers of x (eq. 30)"),
+        "rho_ref": _p(2.24e-4, "float", "reference density of eqs. 29-30", "[rho]", min=0.0,
+                      min_exclusive=True),
+        "T_ref": _p(10.0, "float", "reference temperature of eq. 21", "K", min=0.0, min_exclusive=True),
+        "gamma_cr": _p(1.1e-3, "float", "cosmic-ray heating per unit mass Gamma_CR", "[u]/[t]", min=0.0),
+        "ad_heating": _p(True, "bool", "include the ambipolar drift heating Gamma_AD (eq. 28)"),
+        "courant": _p(0.3, "float", "cooling time-step factor, dt <= courant u / |du/dt|",
+                      min=0.0, min_exclusive=True, max=1.0),
+    },
+    "thermal_map": {
+        "criteria": _p(["profile", "isothermal_local", "field_isobaric", "isochoric"], "strings",
+                       "instability criteria flagged in every snapshot and ti_map.h5 (SPEC 6)",
+                       choices=("profile", "isothermal_local", "field_isobaric", "isochoric")),
+        "undefined_slope": _p(1e-3, "float", "'profile' is undefined where |drho/dz| is below this "
+                              "fraction of its maximum", min=0.0, max=1.0),
+        "map_every": _p(10, "int", "steps between rows of the space-time map ti_map.h5", min=1),
+        "map_bins": _p(200, "int", "z bins of the space-time map", min=4),
+    },
     "ionisation": {
         "law": _p("seed", "str", "'seed' (eq. 4), 'constant' (rho_i = C) or 'power' (C rho^nu)",
                   choices=("seed", "constant", "power")),
@@ -204,6 +229,24 @@ SCHEMA: dict[str, dict[str, Param]] = {
         "amplitude": _p(1.0e-4, "float", "relative amplitude of the eigenmode", min=0.0, max=0.1),
         "wavelengths": _p(1, "int", "number of wavelengths in the box", min=1),
     },
+    "cshock": {
+        "rho0": _p(1.0, "float", "upstream neutral density", "[rho]", min=0.0, min_exclusive=True),
+        "alfven_mach": _p(5.0, "float", "A = v_s / v_A in the shock frame", min=1.0,
+                          min_exclusive=True),
+        "sonic_mach": _p(50.0, "float", "M = v_s / c_s in the shock frame (c_s from [eos] sound_speed)",
+                         min=1.0, min_exclusive=True),
+    },
+    "cooling_box": {
+        "rho0": _p(2.24e-4, "float", "uniform density", "[rho]", min=0.0, min_exclusive=True),
+        "T0": _p(50.0, "float", "initial temperature", "K", min=0.0, min_exclusive=True),
+    },
+    "thermal_instability": {
+        "rho0": _p(2.24e-4, "float", "uniform density", "[rho]", min=0.0, min_exclusive=True),
+        "T0": _p(50.0, "float", "equilibrium temperature; Gamma_CR is set so Omega(rho0, T0) = 0", "K",
+                 min=0.0, min_exclusive=True),
+        "amplitude": _p(1.0e-3, "float", "relative isobaric density perturbation", min=0.0, max=0.1),
+        "wavelengths": _p(1, "int", "number of wavelengths in the box", min=1),
+    },
     "jeans": {
         "rho0": _p(1.0, "float", "mean density", "[rho]", min=0.0, min_exclusive=True),
         "p0": _p(1.0, "float", "mean pressure (adiabatic gas; isothermal uses [eos] sound_speed)",
@@ -242,6 +285,8 @@ class Config:
     magnetic: Any
     ambipolar: Any
     ionisation: Any
+    cooling: Any
+    thermal_map: Any
     problem: Any  # the active problem's section
     source: str = "<dict>"
 
@@ -310,6 +355,12 @@ def _coerce(value, p: Param, source: str, where: str):
         if isinstance(value, bool) or not isinstance(value, (int, float)) or math.isnan(float(value)):
             _fail(source, where, f"expected a number or \"auto\", got {value!r}")
         return float(value)
+    if kind == "strings":
+        if isinstance(value, str):
+            value = [value]
+        if not isinstance(value, (list, tuple)) or not all(isinstance(x, str) for x in value):
+            _fail(source, where, f"expected a list of strings, got {value!r}")
+        return tuple(value)
     if kind in ("floats", "float3"):
         if isinstance(value, (int, float)) and not isinstance(value, bool) and kind == "floats":
             value = [value]
@@ -330,6 +381,12 @@ def _check_range(value, p: Param, source: str, where: str):
     if value == "auto" and p.kind == "float_auto":
         return
     values = list(value) if isinstance(value, tuple) else [value]
+    if p.kind == "strings":
+        for v in values:
+            if v not in p.choices:
+                _fail(source, where, f"{v!r} is not one of {', '.join(map(repr, p.choices))}"
+                      + _suggest(v, p.choices))
+        return
     if p.choices and value not in p.choices:
         _fail(source, where, f"{value!r} is not one of {', '.join(map(repr, p.choices))}"
               + (_suggest(value, p.choices) if isinstance(value, str) else ""))
@@ -345,6 +402,7 @@ def _check_range(value, p: Param, source: str, where: str):
 
 def _cross_check(cfg: Config, source: str):
     """Consistency between keys of different sections."""
+    two_fluid = cfg.magnetic.model == "two_fluid"
     if math.isinf(cfg.run.t_end):
         _fail(source, "[run] t_end", "must be finite")
     times = cfg.output.times
@@ -384,16 +442,31 @@ def _cross_check(cfg: Config, source: str):
     elif free:
         _fail(source, "[boundary] kind", f"'{cfg.boundary.kind}' is a slab boundary; "
               f"problem '{cfg.run.problem}' needs 'periodic' or 'reflect'")
+    if cfg.cooling.model != "none" and cfg.eos.model == "isothermal":
+        _fail(source, "[cooling] model", "cooling needs an adiabatic equation of state ('seed' or 'gamma')")
+    if cfg.cooling.model != "none" and (len(cfg.cooling.log_lambda) != 3 or len(cfg.cooling.beta) != 3):
+        _fail(source, "[cooling] log_lambda", "log_lambda and beta take 3 coefficients each")
+    if cfg.run.problem in ("cooling_box", "thermal_instability"):
+        if cfg.cooling.model == "none":
+            _fail(source, "[cooling] model", f"the {cfg.run.problem} problem needs a cooling model")
+        if cfg.boundary.kind != "periodic":
+            _fail(source, "[boundary] kind", f"the {cfg.run.problem} problem needs 'periodic'")
+    if cfg.run.problem == "cshock":
+        if not two_fluid:
+            _fail(source, "[magnetic] model", "the cshock problem needs 'two_fluid'")
+        if cfg.eos.model != "isothermal":
+            _fail(source, "[eos] model", "the cshock problem is isothermal")
     if cfg.run.problem == "jeans":
         if cfg.boundary.kind != "periodic":
             _fail(source, "[boundary] kind", "the jeans problem needs 'periodic' boundaries")
         if cfg.problem.B0 > 0 and cfg.magnetic.model == "none":
             _fail(source, "[magnetic] model", "B0 > 0 needs a magnetic model ('ideal')")
-    two_fluid = cfg.magnetic.model == "two_fluid"
     if two_fluid and cfg.particles.n_ion < 2:
         _fail(source, "[particles] n_ion", "the 'two_fluid' model needs at least 2 ion particles")
     if not two_fluid and cfg.particles.n_ion != 0:
         _fail(source, "[particles] n_ion", "ion particles need [magnetic] model = 'two_fluid'")
+    if cfg.run.problem in ("ad_diffusion", "ad_wave", "cshock") and cfg.gravity.enabled:
+        _fail(source, "[gravity] enabled", f"the {cfg.run.problem} problem has no self-gravity")
     if cfg.run.problem in ("ad_diffusion", "ad_wave"):
         if not two_fluid:
             _fail(source, "[magnetic] model", f"the {cfg.run.problem} problem needs 'two_fluid'")

@@ -10,11 +10,12 @@ from .physics.gravity import slab_potential_energy
 EV_COLUMNS = (
     "time", "dt", "step", "mass", "momentum", "ekin", "etherm", "emag", "epot", "epext", "etot",
     "rhomax", "vmax", "alphamax", "hmin", "flux", "ionmass", "vdmax", "eheatad",
+    "erad", "ecr", "ead", "ebudget",
 )
 
 
-def global_quantities(t: float, dt: float, step: int, ps, G: float = 0.0, boundary=None,
-                      p_ext: float = 0.0, ions=None) -> dict:
+def global_quantities(clock, ps, G: float = 0.0, boundary=None, p_ext: float = 0.0,
+                      ions=None) -> dict:
     """Mass, momentum and energies of the neutral particle set (code units, per unit area).
 
     ``emag = sum m B^2 / (2 mu0 rho)`` (ideal MHD), ``epot`` the slab's gravitational
@@ -22,7 +23,9 @@ def global_quantities(t: float, dt: float, step: int, ps, G: float = 0.0, bounda
     potential of a constant external pressure; ``etot`` is the sum of all energies,
     conserved by the equations of motion. With ions: ``emag = sum (m/rho_i) B^2/2`` over the
     ions, the magnetic ``flux = sum m B / rho_i``, total ion mass, max |v_d|, and the
-    ambipolar heating power ``eheatad = sum m Gamma_AD``.
+    ambipolar heating power ``eheatad = sum m Gamma_AD``. Cumulative since t = 0: radiated
+    ``erad``, cosmic-ray heating ``ecr`` and ambipolar heating ``ead`` (internal: it is the
+    dissipated magnetic and kinetic energy); ``ebudget = etot + erad - ecr`` is conserved.
     """
     ekin = float(np.sum(0.5 * ps.m * ps.v**2))
     etherm = float(np.sum(ps.m * ps.u))
@@ -40,10 +43,11 @@ def global_quantities(t: float, dt: float, step: int, ps, G: float = 0.0, bounda
         length = boundary.length if boundary is not None else 0.0
         epot = float(slab_potential_energy(ps.z, ps.m, G, periodic, length))
     epext = float(p_ext * np.sum(ps.m / ps.rho)) if p_ext else 0.0
+    etot = ekin + etherm + emag + epot + epext
     return {
-        "time": t,
-        "dt": dt,
-        "step": step,
+        "time": clock.t,
+        "dt": clock.dt,
+        "step": clock.step,
         "mass": float(np.sum(ps.m)),
         "momentum": float(np.sum(ps.m * ps.v)),
         "ekin": ekin,
@@ -51,7 +55,7 @@ def global_quantities(t: float, dt: float, step: int, ps, G: float = 0.0, bounda
         "emag": emag,
         "epot": epot,
         "epext": epext,
-        "etot": ekin + etherm + emag + epot + epext,
+        "etot": etot,
         "rhomax": float(np.max(ps.rho)),
         "vmax": float(np.max(np.abs(ps.v))),
         "alphamax": float(np.max(ps.alpha)),
@@ -60,4 +64,8 @@ def global_quantities(t: float, dt: float, step: int, ps, G: float = 0.0, bounda
         "ionmass": ionmass,
         "vdmax": vdmax,
         "eheatad": float(np.sum(ps.m * ps.heat_ad)),
+        "erad": clock.e_rad,
+        "ecr": clock.e_cr,
+        "ead": clock.e_ad,
+        "ebudget": etot + clock.e_rad - clock.e_cr,
     }

@@ -208,7 +208,11 @@ def _write_units(grp) -> None:
 def _write_parameters(grp, cfg: Config) -> None:
     for sec, body in cfg.to_dict().items():
         for key, val in body.items():
-            grp.attrs[f"{sec}:{key}"] = np.array(val) if isinstance(val, list) else val
+            if isinstance(val, list) and val and isinstance(val[0], str):
+                val = ", ".join(val)
+            elif isinstance(val, list):
+                val = np.array(val, dtype=float)
+            grp.attrs[f"{sec}:{key}"] = val
     grp.attrs["ResolvedConfigTOML"] = config_to_toml(cfg)
 
 

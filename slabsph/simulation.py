@@ -25,12 +25,13 @@ from .errors import SimulationError
 from .diagnostics import EV_COLUMNS, global_quantities
 from .integrate import INTEGRATORS
 from .physics.eos import EquationOfState
+from .physics.cooling import CoolingModel
 from .physics.ionisation import IonisationLaw
 from .physics.neutral import HydroParams, NeutralHydro
 from .physics.twofluid import TwoFluid, TwoFluidParams
-from .problems import initial_conditions
+from .problems import heating_override, initial_conditions
 from .state import Clock, IonSet, ParticleSet
-from .timestep import ion_timestep, neutral_timestep
+from .timestep import cooling_timestep, ion_timestep, neutral_timestep
 
 #: Relative tolerance for "the clock has reached an output time".
 _TIME_EPS = 1e-12
@@ -63,9 +64,13 @@ class Simulation:
         self.boundary = Boundary.from_config(cfg.boundary)
         self.hydro_params = HydroParams.from_config(cfg)
         self.p_ext = 0.0
+        self.cooling = None
+        if cfg.cooling.model == "seed":
+            self.cooling = CoolingModel.from_config(cfg.cooling, heating_override(cfg, self.eos))
         self.hydro = NeutralHydro(self.hydro_params, self.boundary, self.eos,
                                   ideal_mhd=cfg.magnetic.model == "ideal",
-                                  G=cfg.gravity.G if cfg.gravity.enabled else 0.0)
+                                  G=cfg.gravity.G if cfg.gravity.enabled else 0.0,
+                                  cooling=self.cooling)
         self.twofluid = None
         if cfg.magnetic.model == "two_fluid":
             self.twofluid = TwoFluid(TwoFluidParams.from_config(cfg),
@@ -143,7 +148,19 @@ class Simulation:
                               self.hydro_params.beta_over_alpha, ps.mu_max, v_alfven)
         if self.ions is not None:
             dt = min(dt, ion_timestep(tcfg.criteria, tcfg.courant, self.ions, self.cfg.ambipolar.gamma_ad))
+        if self.cooling is not None:
+            net = ps.cool - ps.heat_cr - (ps.heat_ad if self.cooling.ad_heating else 0.0)
+            dt = min(dt, cooling_timestep(self.cfg.cooling.courant, ps.u, net,
+                                          self.cooling.beta(ps.rho) * ps.cool))
         return min(dt, tcfg.dt_max)
+
+    def _source_powers(self):
+        """Radiated, cosmic-ray and ambipolar heating power per unit area."""
+        ps = self.neutrals
+        if self.cooling is None:
+            return 0.0, 0.0, float(np.sum(ps.m * ps.heat_ad))
+        return (float(np.sum(ps.m * ps.cool)), float(np.sum(ps.m * ps.heat_cr)),
+                float(np.sum(ps.m * ps.heat_ad)))
 
     @property
     def t(self) -> float:
@@ -154,6 +171,7 @@ class Simulation:
         dt = self.clock.dt if dt is None else dt
         if not np.isfinite(dt) or dt <= 0.0:
             raise SimulationError(f"invalid time step {dt!r} at t = {self.clock.t}")
+        p_before = self._source_powers()
         frozen = self.cfg.particles.freeze_neutrals
         if self.ions is not None:
             # ions have no inertia: they move with the velocity of eq. (13) at the step start
@@ -166,15 +184,20 @@ class Simulation:
             self._advance(self.neutrals, dt, self.evaluate, not self.eos.isothermal)
         self.hydro.update_alpha(self.neutrals, dt, self._have_history)
         self._have_history = True
+        # cumulative source energies, with the weights the integrator gives the rates
+        p_after = self._source_powers()
+        w_old, w_new = (0.5, 0.5) if self.cfg.run.integrator == "leapfrog" else (1.0, 0.0)
+        self.clock.e_rad += dt * (w_old * p_before[0] + w_new * p_after[0])
+        self.clock.e_cr += dt * (w_old * p_before[1] + w_new * p_after[1])
+        self.clock.e_ad += dt * (w_old * p_before[2] + w_new * p_after[2])
         self.clock.t += dt
         self.clock.step += 1
         self.clock.dt = self.timestep()
         return dt
 
     def diagnostics(self) -> dict:
-        return global_quantities(self.clock.t, self.clock.dt, self.clock.step, self.neutrals,
-                                 G=self.hydro.G, boundary=self.boundary, p_ext=self.p_ext,
-                                 ions=self.ions)
+        return global_quantities(self.clock, self.neutrals, G=self.hydro.G,
+                                 boundary=self.boundary, p_ext=self.p_ext, ions=self.ions)
 
     # -- the run loop -----------------------------------------------------------------
     def run(self, outdir: str | Path | None = None, write: bool = True,

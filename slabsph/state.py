@@ -21,6 +21,8 @@ NEUTRAL_FIELDS = (
     # two-fluid coupling: h for ion neighbours, ion density (eq. 4), drift interpolated
     # from the ions, drag acceleration (eq. 11), ambipolar heating rate (eq. 28)
     "h_x", "rho_i", "v_d", "a_drag", "heat_ad",
+    # energy source terms per unit mass: cooling Lambda (T/10K)^beta, cosmic-ray heating
+    "cool", "heat_cr",
 )
 
 #: Per-particle arrays of the ions (massless in the dynamics: no inertia, eq. 13).
@@ -87,3 +89,7 @@ class Clock:
     t: float = 0.0
     step: int = 0
     dt: float = 0.0
+    #: cumulative energies per unit area: radiated, cosmic-ray heating, ambipolar heating
+    e_rad: float = 0.0
+    e_cr: float = 0.0
+    e_ad: float = 0.0

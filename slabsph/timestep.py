@@ -43,3 +43,10 @@ def ion_timestep(criteria: str, courant: float, ions, gamma_ad: float) -> float:
     eta_ad = ions.B**2 / (gamma_ad * ions.rho_i * ions.rho_n)
     diffusion = np.min(h * h / np.maximum(eta_ad, _TINY))
     return courant * float(min(signal, diffusion))
+
+
+def cooling_timestep(courant: float, u, net_cooling, relaxation_rate) -> float:
+    """Cooling limit ``dt <= C u / max(|Omega|, |dOmega/du| u)``: the cooling time, and near
+    thermal equilibrium (Omega -> 0) the relaxation time ``1/|dOmega/du| = u / |beta Lambda|``."""
+    scale = np.maximum(np.abs(net_cooling), np.abs(relaxation_rate))
+    return courant * float(np.min(u / np.maximum(scale, _TINY)))

@@ -61,13 +61,14 @@ class NeutralHydro:
     """SPH sums of the neutral species on a bounded domain."""
 
     def __init__(self, params: HydroParams, boundary, eos, ideal_mhd: bool = False,
-                 p_ext: float = 0.0, G: float = 0.0):
+                 p_ext: float = 0.0, G: float = 0.0, cooling=None):
         self.params = params
         self.boundary = boundary
         self.eos = eos
         self.ideal_mhd = ideal_mhd
         self.p_ext = p_ext
         self.G = G
+        self.cooling = cooling
         self.layout = None
 
     def evaluate(self, ps, coupling=None) -> None:
@@ -90,6 +91,18 @@ class NeutralHydro:
             ps.acc += ps.grav
         else:
             ps.grav[:] = 0.0
+        if self.cooling is not None:
+            self.add_cooling(ps)
+
+    def add_cooling(self, ps) -> None:
+        """Energy source of eq. (20): ``du/dt -= Omega`` (eqs. 21, 28-30). Local, so never
+        extrapolated at the boundary (the heating Gamma_AD of band particles already is)."""
+        cool = self.cooling
+        ps.cool[:] = cool.cooling(ps.rho, self.eos.temperature(ps.u))
+        ps.heat_cr[:] = cool.gamma_cr
+        ps.dudt += ps.heat_cr - ps.cool
+        if cool.ad_heating:
+            ps.dudt += ps.heat_ad
 
     # -- density -------------------------------------------------------------------
     def density(self, ps) -> None:

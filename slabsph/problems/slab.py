@@ -67,12 +67,43 @@ def setup(cfg, eos) -> dict:
     p_gas = isothermal_cs2(cfg, eos) * rho
     b_field = np.sqrt(2.0 * prm.alpha0 * p_gas)          # B^2 / (2 mu0) = alpha0 p, mu0 = 1
     rho_edge = prm.rho0 / np.cosh(prm.z_edge / zi) ** 2
-    return {
+    two_fluid = cfg.magnetic.model == "two_fluid"
+    out = {
         "z": z,
         "v": np.zeros(n),
         "m": m,
         "u": u,
         "h": cfg.particles.eta * m / rho,
-        "b_per_rho": b_field / rho,
+        "b_per_rho": np.zeros(n) if two_fluid else b_field / rho,
         "surface_pressure": (1.0 + prm.alpha0) * isothermal_cs2(cfg, eos) * rho_edge,
     }
+    if two_fluid:
+        out["ions"] = _ions(cfg, eos, zi)
+    return out
+
+
+def _ions(cfg, eos, zi) -> dict:
+    """Ions on cells uniform in the same ``s(z)``: each with the exact ion column
+    ``int rho_i dz`` of its cell (ionisation law, eq. 4) and the magnetic flux
+    ``int B dz`` it carries, placed at the cell's ion-mass median."""
+    from ..physics.ionisation import IonisationLaw
+
+    prm = cfg.problem
+    n = cfg.particles.n_ion
+    law = IonisationLaw.from_config(cfg.ionisation)
+    edges = _cell_edges(n, prm.spacing_exponent, prm.z_edge, zi)
+    zz = np.linspace(-prm.z_edge, prm.z_edge, _TABLE_POINTS)
+    rho = prm.rho0 / np.cosh(zz / zi) ** 2
+    rho_i = law(rho)
+    b_field = np.sqrt(2.0 * prm.alpha0 * isothermal_cs2(cfg, eos) * rho)
+
+    def cumulative(f):
+        return np.concatenate([[0.0], np.cumsum(0.5 * (f[1:] + f[:-1]) * np.diff(zz))])
+
+    ion_col, flux_col = cumulative(rho_i), cumulative(b_field)
+    at_edges = np.interp(edges, zz, ion_col)
+    m = np.diff(at_edges)
+    z = np.interp(0.5 * (at_edges[1:] + at_edges[:-1]), ion_col, zz)
+    phi = np.diff(np.interp(edges, zz, flux_col))
+    return {"z": z, "m": m, "phi": phi, "B": phi / np.diff(edges),
+            "h": cfg.particles.eta * np.diff(edges)}

@@ -18,7 +18,7 @@ REPO = Path(__file__).resolve().parents[2]
 DOCS = REPO / "docs" / "parameters.md"
 REGENERATE = "python -m slabsph.config > docs/parameters.md"
 #: The parameter kinds the validator knows (slabsph.config._coerce).
-KNOWN_KINDS = {"float", "int", "str", "bool", "floats", "float3", "float_auto"}
+KNOWN_KINDS = {"float", "int", "str", "bool", "floats", "float3", "float_auto", "strings"}
 
 #: The smallest valid configuration: the required keys only (sod, the default problem).
 BASE = {
@@ -251,7 +251,9 @@ def test_schema_entry_is_documented_and_well_formed(sec, key):
     assert p.kind in KNOWN_KINDS, f"[{sec}] {key}: unknown kind {p.kind!r}"
     if p.required:
         assert p.default is None
-    if p.choices:
+    if p.choices and p.kind == "strings":
+        assert set(p.default) <= set(p.choices), f"[{sec}] {key}: default not among the choices"
+    elif p.choices:
         assert p.default in p.choices, f"[{sec}] {key}: default not among the choices"
 
 

@@ -1,0 +1,197 @@
+"""Whole-step cases: ``hydro_step``, ``twofluid_step`` and the end-to-end ``seed_run``.
+
+A sample is one call of :meth:`slabsph.Simulation.step` (both species' sorts, ghosts,
+densities, forces, the integrator and the next time step), timed after one warm-up step.
+"""
+
+from __future__ import annotations
+
+import shutil
+import tempfile
+import time
+
+import numba
+import numpy as np
+
+from .common import (SEED_CONFIG, Settings, count_force_pairs, failed, jittered_lattice, log,
+                     record, skipped, summarise, time_samples, toml_string)
+
+MISSING_SEED = (f"{SEED_CONFIG.relative_to(SEED_CONFIG.parents[1])} does not exist yet "
+                "(the case runs once it does)")
+
+
+def soundwave_dict(n: int, threads: int, outdir: str) -> dict:
+    """A periodic uniform box (the soundwave problem with a 1e-6 amplitude), ``n`` neutrals."""
+    return {
+        "run": {"problem": "soundwave", "t_end": 1.0, "threads": int(threads)},
+        "output": {"dir": str(outdir), "times": [0.0]},
+        "particles": {"n_neutral": int(n)},
+        "eos": {"model": "gamma", "gamma": 5.0 / 3.0},
+        "boundary": {"kind": "periodic", "zmin": 0.0, "zmax": 1.0},
+        "soundwave": {"rho0": 1.0, "p0": 0.6, "amplitude": 1.0e-6, "wavelengths": 1},
+    }
+
+
+def hydro_simulation(n: int, threads: int, outdir: str):
+    """The hydro_step fixture: soundwave box with the lattice jittered by 1%, rates re-evaluated."""
+    import slabsph
+
+    sim = slabsph.Simulation(slabsph.load_config(soundwave_dict(n, threads, outdir)))
+    ps = sim.neutrals
+    z, _ = jittered_lattice(n)
+    ps.z[:] = z
+    sim.evaluate(ps)
+    sim.clock.dt = sim.timestep()
+    return sim
+
+
+def seed_overrides(n_total: int | None, threads: int, outdir: str, t_end: float | None = None) -> list[str]:
+    out = [f"run.threads={int(threads)}", f"output.dir={toml_string(outdir)}"]
+    if n_total is not None:
+        out += [f"particles.n_neutral={n_total // 2}", f"particles.n_ion={n_total - n_total // 2}"]
+    if t_end is not None:
+        out += [f"run.t_end={t_end!r}", f"output.times=[0.0, {t_end!r}]"]
+    return out
+
+
+def _time_steps(sim, settings: Settings) -> list[float]:
+    return time_samples(sim.step, settings, warmup=1)
+
+
+def run_hydro_step(settings: Settings) -> list[dict]:
+    out = []
+    tmp = tempfile.mkdtemp(prefix="slabsph_bench_")
+    try:
+        for n in settings.sizes:
+            for threads in settings.threads:
+                try:
+                    sim = hydro_simulation(n, threads, tmp)
+                    samples = _time_steps(sim, settings)
+                    s = summarise(samples)
+                    lay = sim.hydro.layout
+                    zext = lay.extend_position(sim.neutrals.z)
+                    pairs = count_force_pairs(zext, lay.extend(sim.neutrals.h), lay.first, lay.last)
+                    rec = record("hydro_step", n, threads, s.pop("wall_s"), 1,
+                                 variant="soundwave box, 1% jitter", force_pairs=pairs,
+                                 evaluations_per_step=1, steps_taken=sim.clock.step, **s)
+                    out.append(rec)
+                    log(_line(rec))
+                    del sim
+                except Exception as exc:  # noqa: BLE001
+                    out.append(failed("hydro_step", exc, n=n, threads=threads))
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+        numba.set_num_threads(max(settings.threads))
+    return out
+
+
+def run_twofluid_step(settings: Settings) -> list[dict]:
+    if not SEED_CONFIG.exists():
+        return [skipped("twofluid_step", MISSING_SEED)]
+    import slabsph
+
+    out = []
+    tmp = tempfile.mkdtemp(prefix="slabsph_bench_")
+    try:
+        for n in settings.twofluid_sizes:
+            for threads in settings.threads:
+                try:
+                    cfg = slabsph.load_config(SEED_CONFIG, seed_overrides(n, threads, tmp, t_end=0.01))
+                    sim = slabsph.Simulation(cfg)
+                    n_all = sim.neutrals.n + (sim.ions.n if sim.ions is not None else 0)
+                    samples = _time_steps(sim, settings)
+                    s = summarise(samples)
+                    rec = record("twofluid_step", n_all, threads, s.pop("wall_s"), 1,
+                                 variant="seed_paper.toml", n_neutral=sim.neutrals.n,
+                                 n_ion=sim.ions.n if sim.ions is not None else 0,
+                                 steps_taken=sim.clock.step, **s)
+                    out.append(rec)
+                    log(_line(rec))
+                    del sim
+                except Exception as exc:  # noqa: BLE001
+                    out.append(failed("twofluid_step", exc, n=n, threads=threads))
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+        numba.set_num_threads(max(settings.threads))
+    return out
+
+
+def run_seed_run(settings: Settings) -> list[dict]:
+    if not SEED_CONFIG.exists():
+        return [skipped("seed_run", MISSING_SEED)]
+    if settings.quick:
+        return [skipped("seed_run", "--quick: the end-to-end seed run and its extrapolation "
+                        "are only part of the full suite")]
+    import slabsph
+
+    threads = max(settings.threads)
+    out = []
+    tmp = tempfile.mkdtemp(prefix="slabsph_seed_")
+    try:
+        # 1. the run as configured (default time-step criteria), snapshots written
+        try:
+            cfg = slabsph.load_config(SEED_CONFIG, seed_overrides(None, threads, tmp + "/run"))
+            t0 = time.perf_counter()
+            sim = slabsph.Simulation(cfg)
+            setup_s = time.perf_counter() - t0
+            summary = sim.run()
+            n_all = sim.neutrals.n + (sim.ions.n if sim.ions is not None else 0)
+            rec = record("seed_run", n_all, threads, summary["wall_s"], max(summary["steps"], 1),
+                         variant=f"criteria={cfg.timestep.criteria}", extrapolated=False,
+                         t_end=cfg.run.t_end, setup_s=setup_s,
+                         mean_dt=cfg.run.t_end / max(summary["steps"], 1),
+                         snapshots=len(summary["snapshots"]))
+            out.append(rec)
+            log(_line(rec))
+            default_criteria = cfg.timestep.criteria
+        except Exception as exc:  # noqa: BLE001
+            return [failed("seed_run", exc, threads=threads)]
+        # 2. the paper's eq. (33) with the ion Alfven speed, over a short interval
+        try:
+            out.append(_extrapolate(slabsph, threads, tmp, rec, default_criteria))
+            log(_line(out[-1]) + "  (extrapolated)")
+        except Exception as exc:  # noqa: BLE001
+            out.append(failed("seed_run", exc, variant="criteria=paper", extrapolated=True))
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    return out
+
+
+def _extrapolate(slabsph, threads, tmp, full_rec, default_criteria, max_wall=20.0, max_steps=2000):
+    """Step count of the paper's time-step criteria, from the mean dt of the first steps.
+
+    Both criteria run for the same number of steps from t = 0 (the 'paper' run stops after
+    ``max_steps`` steps or ``max_wall`` seconds). The estimate is ``t_end / <dt_paper>``;
+    a second estimate scales the measured full-run step count by ``<dt_default>/<dt_paper>``
+    over the same interval (this accounts for how dt evolves in the default run only).
+    """
+    def interval(criteria, nsteps=None):
+        cfg = slabsph.load_config(SEED_CONFIG, seed_overrides(None, threads, tmp + "/x") +
+                                  [f"timestep.criteria={criteria}"])
+        sim = slabsph.Simulation(cfg)
+        t0 = time.perf_counter()
+        k = 0
+        while (k < nsteps) if nsteps is not None else (k < max_steps and time.perf_counter() - t0 < max_wall):
+            sim.step()
+            k += 1
+        return cfg, sim.clock.t, k, time.perf_counter() - t0
+
+    cfg, t_paper, k, wall = interval("paper")
+    _, t_def, _, _ = interval(default_criteria, nsteps=k)
+    dt_paper = t_paper / k
+    steps_needed = cfg.run.t_end / dt_paper
+    ratio = (t_def / k) / dt_paper
+    wall_per_step = wall / k
+    return record("seed_run", full_rec["n"], threads, steps_needed * wall_per_step, int(round(steps_needed)),
+                  variant="criteria=paper", extrapolated=True, t_end=cfg.run.t_end,
+                  interval_steps=k, interval_t=t_paper, interval_wall_s=wall, mean_dt=dt_paper,
+                  dt_ratio_default_over_paper=ratio,
+                  steps_scaled_from_full_run=full_rec["steps"] * ratio,
+                  note=(f"extrapolated from the first {k} steps (t = {t_paper:.3g}): "
+                        f"t_end / mean dt; wall_s = steps x measured wall per step"))
+
+
+def _line(rec: dict) -> str:
+    return (f"  {rec['case']:<13} {rec.get('variant', ''):<26} N={rec['n']:>8} T={rec['threads']} "
+            f"{rec['wall_s'] * 1e3:10.3f} ms x {rec['steps']} steps  "
+            f"{rec['ns_per_particle_step']:8.1f} ns/particle-step")

@@ -1,0 +1,225 @@
+"""Shared pieces of the benchmark cases: settings, the timer, records, particle fixtures."""
+
+from __future__ import annotations
+
+import json
+import statistics
+import time
+import traceback
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[1]
+CONFIGS = REPO / "configs"
+SEED_CONFIG = CONFIGS / "seed_paper.toml"
+
+#: Smoothing-length factor of every fixture (the package default, h = eta m / rho).
+ETA = 1.2
+#: Relative amplitude (in units of the lattice spacing) of the uniform random jitter.
+JITTER = 0.01
+#: Seed of the jitter (the same particle set for every thread count and for the C code).
+SEED = 20240601
+
+
+@dataclass
+class Settings:
+    """What the command line asked for."""
+
+    quick: bool
+    threads: list[int]
+    min_time: float          #: a timed case repeats until this much wall time is spent
+    min_repeats: int = 3     #: ... and at least this many samples
+    only: tuple = ()         #: run only these cases (empty: all)
+    notes: list = field(default_factory=list)
+
+    @property
+    def sizes(self) -> list[int]:
+        """N of the density and hydro_step cases."""
+        return [1_000, 10_000] if self.quick else [1_000, 10_000, 100_000, 1_000_000]
+
+    @property
+    def twofluid_sizes(self) -> list[int]:
+        return [1_000, 10_000] if self.quick else [1_000, 10_000, 100_000]
+
+
+# --------------------------------------------------------------------------------------
+# timing
+# --------------------------------------------------------------------------------------
+
+def time_samples(fn: Callable[[], object], settings: Settings, setup: Callable[[], object] | None = None,
+                 warmup: int = 1, max_samples: int = 100_000) -> list[float]:
+    """Wall times of repeated calls of ``fn`` (``setup`` runs untimed before each call).
+
+    Calls ``fn`` ``warmup`` times untimed (JIT loading, first-touch of the arrays), then
+    until at least ``settings.min_time`` seconds of timed calls and ``settings.min_repeats``
+    samples have accumulated.
+    """
+    for _ in range(warmup):
+        if setup is not None:
+            setup()
+        fn()
+    samples: list[float] = []
+    total = 0.0
+    while (total < settings.min_time or len(samples) < settings.min_repeats) and len(samples) < max_samples:
+        if setup is not None:
+            setup()
+        t0 = time.perf_counter()
+        fn()
+        dt = time.perf_counter() - t0
+        samples.append(dt)
+        total += dt
+    return samples
+
+
+def summarise(samples: list[float]) -> dict:
+    """Median and spread of timing samples (seconds)."""
+    return {
+        "wall_s": statistics.median(samples),
+        "wall_min_s": min(samples),
+        "wall_max_s": max(samples),
+        "repeats": len(samples),
+        "timed_total_s": sum(samples),
+    }
+
+
+# --------------------------------------------------------------------------------------
+# records
+# --------------------------------------------------------------------------------------
+
+def record(case: str, n: int, threads: int, wall_s: float, steps: int, pairs: float | None = None,
+           **extra) -> dict:
+    """A successful measurement. ``wall_s`` is the (median) wall time of ``steps`` steps."""
+    rec = {
+        "case": case,
+        "status": "ok",
+        "n": int(n),
+        "threads": int(threads),
+        "wall_s": float(wall_s),
+        "steps": int(steps),
+        "ns_per_particle_step": float(wall_s) * 1e9 / (n * steps) if n and steps else None,
+        "pairs": float(pairs) if pairs is not None else None,
+        "pairs_per_s": float(pairs) / float(wall_s) if pairs is not None and wall_s > 0 else None,
+    }
+    rec.update(extra)
+    return rec
+
+
+def skipped(case: str, reason: str, **extra) -> dict:
+    rec = {"case": case, "status": "skipped", "reason": reason, "n": None, "threads": None,
+           "wall_s": None, "steps": None, "ns_per_particle_step": None, "pairs_per_s": None}
+    rec.update(extra)
+    return rec
+
+
+def failed(case: str, exc: BaseException | str, **extra) -> dict:
+    """A case that raised: recorded (with the reason) instead of aborting the suite."""
+    if isinstance(exc, BaseException):
+        reason = f"{type(exc).__name__}: {exc}"
+        tb = traceback.format_exception(type(exc), exc, exc.__traceback__)
+        extra.setdefault("traceback_tail", "".join(tb[-3:])[-2000:])
+    else:
+        reason = str(exc)
+    rec = {"case": case, "status": "error", "reason": reason, "n": None, "threads": None,
+           "wall_s": None, "steps": None, "ns_per_particle_step": None, "pairs_per_s": None}
+    rec.update(extra)
+    return rec
+
+
+def log(msg: str) -> None:
+    print(msg, flush=True)
+
+
+def toml_string(s: str) -> str:
+    """A Python string as a TOML basic string (for ``--set key=...`` overrides)."""
+    return json.dumps(str(s))
+
+
+# --------------------------------------------------------------------------------------
+# particle fixtures
+# --------------------------------------------------------------------------------------
+
+def jittered_lattice(n: int, zmin: float = 0.0, zmax: float = 1.0, jitter: float = JITTER,
+                     seed: int = SEED) -> tuple[np.ndarray, float]:
+    """``n`` cell-centred lattice positions, each moved by a uniform ``+-jitter`` spacing.
+
+    With ``jitter < 0.5`` the order is preserved, so the set stays sorted.
+    """
+    dz = (zmax - zmin) / n
+    rng = np.random.default_rng(seed)
+    z = zmin + (np.arange(n) + 0.5 + rng.uniform(-jitter, jitter, n)) * dz
+    return z, dz
+
+
+@dataclass
+class PeriodicSet:
+    """Extended (ghost-padded) arrays of a periodic jittered lattice for the density kernel."""
+
+    z: np.ndarray
+    m: np.ndarray
+    v: np.ndarray
+    h0: np.ndarray       #: initial smoothing-length guesses (eta * spacing)
+    first: int
+    last: int
+    width: float
+
+    @property
+    def n(self) -> int:
+        return self.last - self.first
+
+    @property
+    def n_ext(self) -> int:
+        return self.z.shape[0]
+
+
+def periodic_set(n: int, eta: float = ETA, seed: int = SEED) -> PeriodicSet:
+    """Unit box, rho0 = 1, 1% jitter, small random velocities, periodic ghost images.
+
+    The ghost layer is ``1.25 * 2 * eta * dz`` wide, as the package's first attempt in
+    ``NeutralHydro.density``; with 1% jitter the converged ``h`` stays well inside it.
+    """
+    z, dz = jittered_lattice(n, seed=seed)
+    rng = np.random.default_rng(seed + 1)
+    v = 1e-3 * rng.standard_normal(n)
+    m = np.full(n, dz)  # rho0 = 1
+    width = 1.25 * 2.0 * eta * dz
+    lo = np.nonzero(z < width)[0]
+    hi = np.nonzero(z > 1.0 - width)[0]
+    src = np.concatenate([hi, np.arange(n), lo])
+    shift = np.concatenate([np.full(hi.size, -1.0), np.zeros(n), np.full(lo.size, 1.0)])
+    zext = np.ascontiguousarray(z[src] + shift)
+    return PeriodicSet(z=zext, m=np.ascontiguousarray(m[src]), v=np.ascontiguousarray(v[src]),
+                       h0=np.full(zext.shape[0], eta * dz), first=int(hi.size),
+                       last=int(hi.size + n), width=width)
+
+
+def count_gather_pairs(z: np.ndarray, h: np.ndarray, first: int, last: int, support: float = 2.0) -> int:
+    """Interacting neighbour pairs of one density sweep: ``sum_i #{j != i: |z_i - z_j| < 2 h_i}``."""
+    zi = z[first:last]
+    hi = h[first:last]
+    lo = np.searchsorted(z, zi - support * hi, side="right")
+    up = np.searchsorted(z, zi + support * hi, side="left")
+    return int(np.sum(up - lo - 1))
+
+
+def count_force_pairs(z: np.ndarray, h: np.ndarray, first: int, last: int, support: float = 2.0) -> int:
+    """Pairs of the force sweep: ``sum_i #{j != i: |z_i - z_j| < 2 max(h_i, h_j)}`` (O(N k))."""
+    zi = z[first:last]
+    hmax = float(np.max(h))
+    lo = np.searchsorted(z, zi - support * hmax, side="right")
+    up = np.searchsorted(z, zi + support * hmax, side="left")
+    total = 0
+    width = int(np.max(up - lo))
+    idx = np.arange(first, last)
+    for k in range(-width, width + 1):
+        if k == 0:
+            continue
+        j = idx + k
+        ok = (j >= 0) & (j < z.shape[0])
+        jj = j[ok]
+        ii = idx[ok]
+        r = np.abs(z[ii] - z[jj])
+        total += int(np.count_nonzero((r < support * h[ii]) | (r < support * h[jj])))
+    return total

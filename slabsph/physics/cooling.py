@@ -1,0 +1,70 @@
+"""Net cooling of the energy equation (paper eqs. 20-21, 28-30).
+
+``Omega = Lambda(rho) (T / T_ref)^beta(rho) - Gamma_CR - Gamma_AD`` per unit mass, with
+``log10 Lambda = a0 + a1 x + a2 x^2``, ``beta = b0 + b1 x + b2 x^2`` and
+``x = log10(rho / rho_ref)`` in code units (eqs. 29-30); ``Gamma_CR`` is constant per unit
+mass and ``Gamma_AD = gamma_AD rho_i v_d^2`` (eq. 28) comes from the two-fluid coupling.
+``du/dt = ... - Omega`` (eq. 20).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit, prange
+
+_LN10 = np.log(10.0)
+
+
+@dataclass(frozen=True)
+class CoolingModel:
+    a0: float
+    a1: float
+    a2: float
+    b0: float
+    b1: float
+    b2: float
+    rho_ref: float
+    T_ref: float
+    gamma_cr: float
+    ad_heating: bool
+
+    @classmethod
+    def from_config(cls, ccfg, gamma_cr: float | None = None) -> "CoolingModel":
+        a, b = ccfg.log_lambda, ccfg.beta
+        return cls(a[0], a[1], a[2], b[0], b[1], b[2], ccfg.rho_ref, ccfg.T_ref,
+                   ccfg.gamma_cr if gamma_cr is None else gamma_cr, ccfg.ad_heating)
+
+    def cooling(self, rho, T):
+        """``Lambda(rho) (T/T_ref)^beta(rho)`` per unit mass (eq. 21's first term)."""
+        rho = np.ascontiguousarray(rho, dtype=np.float64)
+        T = np.ascontiguousarray(np.broadcast_to(T, rho.shape), dtype=np.float64)
+        out = np.empty_like(rho)
+        cooling_kernel(rho, T, self.a0, self.a1, self.a2, self.b0, self.b1, self.b2,
+                       self.rho_ref, self.T_ref, out)
+        return out
+
+    def net_cooling(self, rho, T, heat_ad):
+        """``Omega(rho, T)`` including the ambipolar heating if it is switched on."""
+        return self.cooling(rho, T) - self.gamma_cr - (heat_ad if self.ad_heating else 0.0)
+
+    def beta(self, rho):
+        x = np.log10(rho / self.rho_ref)
+        return self.b0 + self.b1 * x + self.b2 * x * x
+
+    def dlog_cooling_drho(self, rho, T):
+        """``d ln(Lambda (T/T_ref)^beta) / d rho`` at fixed T (analytic, from eqs. 29-30)."""
+        x = np.log10(rho / self.rho_ref)
+        return (_LN10 * (self.a1 + 2.0 * self.a2 * x)
+                + np.log(T / self.T_ref) * (self.b1 + 2.0 * self.b2 * x)) / (_LN10 * rho)
+
+
+@njit(cache=True, parallel=True)
+def cooling_kernel(rho, T, a0, a1, a2, b0, b1, b2, rho_ref, T_ref, out):
+    """``Lambda(rho) (T / T_ref)^beta(rho)`` of every particle (eqs. 21, 29, 30)."""
+    for i in prange(rho.shape[0]):
+        x = np.log10(rho[i] / rho_ref)
+        lam = 10.0 ** (a0 + a1 * x + a2 * x * x)
+        beta = b0 + b1 * x + b2 * x * x
+        out[i] = lam * (T[i] / T_ref) ** beta

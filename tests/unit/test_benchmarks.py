@@ -1,0 +1,116 @@
+"""The benchmark suite runs (``python -m benchmarks --quick``) and writes schema-1 JSON.
+
+This checks the suite, not the speed: every case is present, either measured (positive
+wall time, consistent per-particle numbers) or skipped with a reason; no case errors.
+"""
+
+import json
+import math
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[2]
+CASES = ("density", "hydro_step", "twofluid_step", "startup", "memory", "seed_run", "c_reference")
+RECORD_KEYS = ("case", "status", "n", "threads", "wall_s", "steps", "ns_per_particle_step", "pairs_per_s")
+MACHINE_KEYS = ("cpu_model", "cores", "python", "numpy", "numba", "git_revision")
+#: The suite's own budget for --quick is one minute.
+QUICK_BUDGET_S = 60.0
+
+
+def _is_number(x):
+    return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
+
+
+@pytest.fixture(scope="module")
+def quick_results(tmp_path_factory):
+    out = tmp_path_factory.mktemp("bench") / "quick.json"
+    t0 = time.perf_counter()
+    proc = subprocess.run([sys.executable, "-m", "benchmarks", "--quick", "--json", str(out)],
+                          cwd=REPO, capture_output=True, text=True, timeout=170,
+                          env={**os.environ, "PYTHONPATH": str(REPO)})
+    wall = time.perf_counter() - t0
+    assert out.exists(), f"no JSON written (exit {proc.returncode}):\n{proc.stdout[-3000:]}\n{proc.stderr[-3000:]}"
+    return json.loads(out.read_text()), proc, wall
+
+
+def test_quick_suite_is_quick(quick_results):
+    _, proc, wall = quick_results
+    assert wall < QUICK_BUDGET_S, f"--quick took {wall:.1f} s (budget {QUICK_BUDGET_S} s)"
+
+
+def test_schema_and_machine(quick_results):
+    doc, _, _ = quick_results
+    assert doc["schema"] == 1
+    assert doc["quick"] is True
+    m = doc["machine"]
+    for key in MACHINE_KEYS:
+        assert key in m, key
+    assert isinstance(m["cpu_model"], str) and m["cpu_model"]
+    assert isinstance(m["cores"], int) and m["cores"] >= 1
+    for key in ("python", "numpy", "numba"):
+        assert isinstance(m[key], str) and m[key][0].isdigit(), (key, m[key])
+    assert m["git_revision"] is None or (isinstance(m["git_revision"], str) and len(m["git_revision"]) >= 7)
+    assert isinstance(doc["results"], list) and doc["results"]
+
+
+def test_records(quick_results):
+    doc, _, _ = quick_results
+    errors = [f"{r['case']} {r.get('variant', '')} N={r.get('n')}: {r.get('reason')}"
+              for r in doc["results"] if r.get("status") == "error"]
+    assert not errors, "cases failed:\n" + "\n".join(errors)
+    for r in doc["results"]:
+        for key in RECORD_KEYS:
+            assert key in r, (key, r)
+        assert r["case"] in CASES, r["case"]
+        assert r["status"] in ("ok", "skipped"), r
+        if r["status"] == "skipped":
+            assert isinstance(r["reason"], str) and r["reason"].strip(), r
+            continue
+        assert isinstance(r["n"], int) and r["n"] > 0, r
+        assert isinstance(r["threads"], int) and r["threads"] >= 1, r
+        assert isinstance(r["steps"], int) and r["steps"] >= 1, r
+        assert _is_number(r["wall_s"]) and r["wall_s"] > 0, r
+        for key in ("ns_per_particle_step", "pairs_per_s"):
+            assert r[key] is None or (_is_number(r[key]) and r[key] > 0), (key, r)
+        if r["ns_per_particle_step"] is not None:
+            expect = r["wall_s"] * 1e9 / (r["n"] * r["steps"])
+            assert math.isclose(r["ns_per_particle_step"], expect, rel_tol=1e-9), r
+
+
+def test_every_case_present(quick_results):
+    doc, _, _ = quick_results
+    seen = {}
+    for r in doc["results"]:
+        seen.setdefault(r["case"], set()).add(r["status"])
+    missing = [c for c in CASES if c not in seen]
+    assert not missing, f"cases missing from the results: {missing}"
+    # the cases that need nothing but the package must have measured something
+    for case in ("density", "hydro_step", "startup", "memory"):
+        assert "ok" in seen[case], (case, seen[case])
+
+
+def test_case_contents(quick_results):
+    doc, _, _ = quick_results
+    ok = [r for r in doc["results"] if r["status"] == "ok"]
+    dens = [r for r in ok if r["case"] == "density"]
+    assert {r["n"] for r in dens} == {1_000, 10_000}
+    for r in dens:
+        assert _is_number(r["pairs_per_s"]) and r["pairs_per_s"] > 0
+        # 1% jitter, eta = 1.2: each particle sees its 2 + 2 lattice neighbours
+        if r.get("variant") == "density_h_kernel":
+            assert 3.9 < r["pairs_per_particle"] < 4.1, r
+    start = {r["variant"]: r for r in ok if r["case"] == "startup"}
+    assert set(start) == {"cold Numba cache", "warm Numba cache"}
+    assert start["warm Numba cache"]["warm_overhead_s"] > 0
+    for r in (r for r in ok if r["case"] == "memory"):
+        assert r["bytes_per_particle"] > 0, r
+    for r in (r for r in ok if r["case"] == "c_reference"):
+        assert r["max_rel_diff"]["rho"] <= 1e-12, r
+        assert r["numba_over_c_1thread"] > 0
+    for r in (r for r in ok if r["case"] == "seed_run" and r.get("extrapolated")):
+        assert r["extrapolated"] is True
