@@ -345,6 +345,8 @@ def test_parameters_hold_the_full_resolved_config(run, snapfile):
             got = par[f"{sec}:{key}"]
             got = got.tolist() if isinstance(got, np.ndarray) else got
             got = got.item() if isinstance(got, np.generic) else got
+            if isinstance(val, list) and val and isinstance(val[0], str):
+                val = ", ".join(val)   # lists of names are written as one string
             assert got == val and type(got) is type(val), f"{sec}:{key}: {got!r} != {val!r}"
     reloaded = slabsph.load_config(tomllib.loads(par["ResolvedConfigTOML"]))
     assert reloaded.to_dict() == expected
