@@ -19,6 +19,7 @@ import os
 import shutil
 import subprocess
 import tempfile
+import time
 from pathlib import Path
 
 import numba
@@ -195,6 +196,23 @@ class _CSweep:
         self.fn(*self.args)
 
 
+def _interleaved(a, b, settings: Settings) -> tuple[list[float], list[float]]:
+    """Alternate samples of two sweeps (after one warm-up call each) until both have run
+    ``settings.min_time`` seconds and ``settings.min_repeats`` times."""
+
+    for f in (a, b):
+        f.reset()
+        f()
+    ta, tb = [], []
+    while min(sum(ta), sum(tb)) < settings.min_time or min(len(ta), len(tb)) < settings.min_repeats:
+        for f, acc in ((a, ta), (b, tb)):
+            f.reset()
+            t0 = time.perf_counter()
+            f()
+            acc.append(time.perf_counter() - t0)
+    return ta, tb
+
+
 def _rel(a, b, scale=None):
     scale = np.abs(b) if scale is None else scale
     return float(np.max(np.abs(a - b) / np.maximum(scale, 1e-300)))
@@ -213,11 +231,14 @@ def run_c_reference(settings: Settings) -> list[dict]:
         ps = periodic_set(n)
         csweep = _CSweep(fn, ps)
         nsweep = _NumbaSweep(ps)
-        c_samples = time_samples(csweep, settings, setup=csweep.reset)
+        # C and Numba samples alternate, so that both see the same machine load
         timings = {}
+        c_samples = []
         for threads in sorted(set([1, max(settings.threads)])):
             numba.set_num_threads(threads)
-            timings[threads] = summarise(time_samples(nsweep, settings, setup=nsweep.reset))["wall_s"]
+            cs, ns = _interleaved(csweep, nsweep, settings)
+            c_samples += cs
+            timings[threads] = summarise(ns)
         numba.set_num_threads(max(settings.threads))
         nsweep.check()
         real = slice(ps.first, ps.last)
@@ -234,16 +255,18 @@ def run_c_reference(settings: Settings) -> list[dict]:
         pairs = count_gather_pairs(ps.z, csweep.h, ps.first, ps.last)
         s = summarise(c_samples)
         c_wall = s.pop("wall_s")
+        nb1 = timings[1]["wall_s"]
         rec = record("c_reference", n, 1, c_wall, 1, pairs=pairs, variant="C -O3 serial",
                      compiler=cc, compiler_version=version[0] if version else "", cflags=flags,
-                     numba_wall_s_1thread=timings[1], numba_over_c_1thread=timings[1] / c_wall,
-                     numba_pairs_per_s_1thread=pairs / timings[1],
+                     numba_wall_s_1thread=nb1, numba_over_c_1thread=nb1 / c_wall,
+                     numba_over_c_1thread_min=timings[1]["wall_min_s"] / s["wall_min_s"],
+                     numba_pairs_per_s_1thread=pairs / nb1,
                      max_rel_diff=diffs, newton_iterations_equal=iters_equal,
                      agrees_1e12=diffs["rho"] <= 1e-12, **s)
         if max(settings.threads) > 1:
             t = max(settings.threads)
-            rec[f"numba_wall_s_{t}threads"] = timings[t]
-            rec[f"numba_over_c_{t}threads"] = timings[t] / c_wall
+            rec[f"numba_wall_s_{t}threads"] = timings[t]["wall_s"]
+            rec[f"numba_over_c_{t}threads"] = timings[t]["wall_s"] / c_wall
         if diffs["rho"] > 1e-12:
             rec["status"] = "error"
             rec["reason"] = f"C and Numba densities differ by {diffs['rho']:.3g} (relative) > 1e-12"

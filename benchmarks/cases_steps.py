@@ -124,31 +124,48 @@ def run_seed_run(settings: Settings) -> list[dict]:
                         "are only part of the full suite")]
     import slabsph
 
-    threads = max(settings.threads)
+    # The paper's N (1600) is far too small for threads to pay (see twofluid_step at 1e3),
+    # and on a shared machine extra OpenMP threads stall: one thread unless asked otherwise.
+    threads = settings.seed_threads
     out = []
     tmp = tempfile.mkdtemp(prefix="slabsph_seed_")
     try:
         # 1. the run as configured (default time-step criteria), snapshots written
+        cfg = slabsph.load_config(SEED_CONFIG, seed_overrides(None, threads, tmp + "/run"))
+        default_criteria = cfg.timestep.criteria
+        full = None
+        sim = None
+        t0 = time.perf_counter()
         try:
-            cfg = slabsph.load_config(SEED_CONFIG, seed_overrides(None, threads, tmp + "/run"))
-            t0 = time.perf_counter()
             sim = slabsph.Simulation(cfg)
             setup_s = time.perf_counter() - t0
-            summary = sim.run()
+            summary = sim.run(progress=_Progress())
             n_all = sim.neutrals.n + (sim.ions.n if sim.ions is not None else 0)
-            rec = record("seed_run", n_all, threads, summary["wall_s"], max(summary["steps"], 1),
-                         variant=f"criteria={cfg.timestep.criteria}", extrapolated=False,
-                         t_end=cfg.run.t_end, setup_s=setup_s,
-                         mean_dt=cfg.run.t_end / max(summary["steps"], 1),
-                         snapshots=len(summary["snapshots"]))
-            out.append(rec)
-            log(_line(rec))
-            default_criteria = cfg.timestep.criteria
+            full = record("seed_run", n_all, threads, summary["wall_s"], max(summary["steps"], 1),
+                          variant=f"criteria={default_criteria}", extrapolated=False,
+                          t_end=cfg.run.t_end, setup_s=setup_s,
+                          mean_dt=cfg.run.t_end / max(summary["steps"], 1),
+                          snapshots=len(summary["snapshots"]))
+            out.append(full)
+            log(_line(full))
         except Exception as exc:  # noqa: BLE001
-            return [failed("seed_run", exc, threads=threads)]
+            extra = {"variant": f"criteria={default_criteria}", "threads": threads,
+                     "wall_until_failure_s": time.perf_counter() - t0}
+            if sim is not None:
+                extra.update(t_reached=sim.clock.t, steps_reached=sim.clock.step,
+                             n=sim.neutrals.n + (sim.ions.n if sim.ions is not None else 0))
+            out.append(failed("seed_run", exc, **extra))
         # 2. the paper's eq. (33) with the ion Alfven speed, over a short interval
         try:
-            out.append(_extrapolate(slabsph, threads, tmp, rec, default_criteria))
+            ref_steps, ref_note = None, None
+            if full is not None:
+                ref_steps, ref_note = full["steps"], "the full run's step count"
+            elif out and out[-1].get("t_reached"):
+                fail = out[-1]
+                ref_steps = fail["steps_reached"] * cfg.run.t_end / fail["t_reached"]
+                ref_note = (f"the failed run's {fail['steps_reached']} steps to t = {fail['t_reached']:.4g}, "
+                            "scaled to t_end")
+            out.append(_extrapolate(slabsph, threads, tmp, ref_steps, ref_note, default_criteria))
             log(_line(out[-1]) + "  (extrapolated)")
         except Exception as exc:  # noqa: BLE001
             out.append(failed("seed_run", exc, variant="criteria=paper", extrapolated=True))
@@ -157,13 +174,15 @@ def run_seed_run(settings: Settings) -> list[dict]:
     return out
 
 
-def _extrapolate(slabsph, threads, tmp, full_rec, default_criteria, max_wall=20.0, max_steps=2000):
+def _extrapolate(slabsph, threads, tmp, ref_steps, ref_note, default_criteria, max_wall=20.0,
+                 max_steps=2000):
     """Step count of the paper's time-step criteria, from the mean dt of the first steps.
 
     Both criteria run for the same number of steps from t = 0 (the 'paper' run stops after
     ``max_steps`` steps or ``max_wall`` seconds). The estimate is ``t_end / <dt_paper>``;
-    a second estimate scales the measured full-run step count by ``<dt_default>/<dt_paper>``
-    over the same interval (this accounts for how dt evolves in the default run only).
+    a second estimate scales the default run's step count (``ref_steps``) by
+    ``<dt_default>/<dt_paper>`` over the same interval (this accounts for how dt evolves in
+    the default run only).
     """
     def interval(criteria, nsteps=None):
         cfg = slabsph.load_config(SEED_CONFIG, seed_overrides(None, threads, tmp + "/x") +
@@ -182,16 +201,35 @@ def _extrapolate(slabsph, threads, tmp, full_rec, default_criteria, max_wall=20.
     steps_needed = cfg.run.t_end / dt_paper
     ratio = (t_def / k) / dt_paper
     wall_per_step = wall / k
-    return record("seed_run", full_rec["n"], threads, steps_needed * wall_per_step, int(round(steps_needed)),
+    n_all = cfg.particles.n_neutral + cfg.particles.n_ion
+    return record("seed_run", n_all, threads, steps_needed * wall_per_step, int(round(steps_needed)),
                   variant="criteria=paper", extrapolated=True, t_end=cfg.run.t_end,
                   interval_steps=k, interval_t=t_paper, interval_wall_s=wall, mean_dt=dt_paper,
+                  default_criteria=default_criteria, interval_mean_dt_default=t_def / k,
                   dt_ratio_default_over_paper=ratio,
-                  steps_scaled_from_full_run=full_rec["steps"] * ratio,
+                  steps_scaled_from_default_run=ref_steps * ratio if ref_steps else None,
+                  steps_scaled_basis=ref_note,
                   note=(f"extrapolated from the first {k} steps (t = {t_paper:.3g}): "
                         f"t_end / mean dt; wall_s = steps x measured wall per step"))
 
 
+class _Progress:
+    """A line every ``interval`` seconds while the seed run goes (it takes minutes)."""
+
+    def __init__(self, interval: float = 30.0):
+        self.interval = interval
+        self.last = time.perf_counter()
+
+    def __call__(self, p):
+        now = time.perf_counter()
+        if now - self.last >= self.interval:
+            self.last = now
+            log(f"    seed_run: t = {p.t:.4g} / {p.t_end:g}, step {p.step}, dt = {p.dt:.3g}, "
+                f"{p.wall_s:.0f} s")
+
+
 def _line(rec: dict) -> str:
     return (f"  {rec['case']:<13} {rec.get('variant', ''):<26} N={rec['n']:>8} T={rec['threads']} "
-            f"{rec['wall_s'] * 1e3:10.3f} ms x {rec['steps']} steps  "
+            + (f"{rec['wall_s'] * 1e3:10.3f} ms" if rec["wall_s"] < 10 else f"{rec['wall_s']:10.1f} s ")
+            + f" x {rec['steps']} steps  "
             f"{rec['ns_per_particle_step']:8.1f} ns/particle-step")

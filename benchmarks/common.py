@@ -32,7 +32,7 @@ class Settings:
     threads: list[int]
     min_time: float          #: a timed case repeats until this much wall time is spent
     min_repeats: int = 3     #: ... and at least this many samples
-    only: tuple = ()         #: run only these cases (empty: all)
+    seed_threads: int = 1    #: Numba threads of the end-to-end seed run
     notes: list = field(default_factory=list)
 
     @property

@@ -45,6 +45,8 @@ def parse_args(argv):
                    help=f"where to write the results (default: {DEFAULT_JSON.relative_to(REPO)})")
     p.add_argument("--cases", default=None,
                    help=f"comma-separated subset of: {', '.join(CASES)}")
+    p.add_argument("--seed-threads", type=int, default=1,
+                   help="Numba threads of the end-to-end seed_run (default 1: the paper's N is small)")
     p.add_argument("--min-time", type=float, default=None,
                    help="seconds each timed case repeats for (default 1, --quick 0.1)")
     return p.parse_args(argv)
@@ -140,6 +142,9 @@ def machine_info() -> dict:
         "llvmlite": llvmlite.__version__,
         "slabsph": slabsph_version,
         "git_revision": git_revision(),
+        "env": {k: os.environ[k] for k in ("NUMBA_NUM_THREADS", "NUMBA_THREADING_LAYER", "NUMBA_CACHE_DIR",
+                                           "OMP_NUM_THREADS", "OMP_WAIT_POLICY", "GOMP_SPINCOUNT")
+                if k in os.environ},
     }
 
 
@@ -158,10 +163,11 @@ def _note(r: dict) -> str:
         return f"{r['status'].upper()}: {r.get('reason', '')}"
     c = r["case"]
     if c == "c_reference":
-        s = f"Numba(1T)/C = {r['numba_over_c_1thread']:.2f}"
-        extra = [k for k in r if k.startswith("numba_over_c_") and k != "numba_over_c_1thread"]
-        for k in extra:
-            s += f", Numba({k.rsplit('_', 1)[1].replace('threads', 'T')})/C = {r[k]:.2f}"
+        s = f"Numba(1T)/C = {r['numba_over_c_1thread']:.2f} (min-of-samples {r['numba_over_c_1thread_min']:.2f})"
+        for k in r:
+            t = k[len("numba_over_c_"):-len("threads")] if k.endswith("threads") else ""
+            if k.startswith("numba_over_c_") and t.isdigit():
+                s += f", Numba({t}T)/C = {r[k]:.2f}"
         return s + f"; max rel diff rho {r['max_rel_diff']['rho']:.1e}"
     if c == "memory":
         marg = r.get("marginal_bytes_per_particle")
@@ -218,7 +224,9 @@ def main(argv=None) -> int:
         if unknown:
             raise SystemExit(f"--cases: unknown case(s) {', '.join(unknown)}; known: {', '.join(CASES)}")
     min_time = args.min_time if args.min_time is not None else (0.1 if args.quick else 1.0)
-    settings = Settings(quick=args.quick, threads=threads, min_time=min_time, notes=notes)
+    seed_threads = max(1, min(args.seed_threads, int(numba.config.NUMBA_NUM_THREADS)))
+    settings = Settings(quick=args.quick, threads=threads, min_time=min_time, notes=notes,
+                        seed_threads=seed_threads)
     for note in notes:
         log(f"note: {note}")
     log(f"slabsph benchmarks ({'quick' if args.quick else 'full'}): threads {threads}, "
@@ -247,7 +255,7 @@ def main(argv=None) -> int:
         "created_utc": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
         "command": [sys.executable, "-m", "benchmarks", *(sys.argv[1:] if argv is None else argv)],
         "quick": args.quick,
-        "settings": {"threads": threads, "min_time_s": min_time, "min_repeats": settings.min_repeats,
+        "settings": {"threads": threads, "seed_threads": seed_threads, "min_time_s": min_time, "min_repeats": settings.min_repeats,
                      "cases": list(cases), "notes": notes},
         "machine": {**machine_info(), "load_average_start": load_start, "load_average_end": _loadavg()},
         "results": results,

@@ -91,29 +91,53 @@ def run(config, outdir, overrides, quiet):
 
 
 @main.command()
-@click.argument("snapshots", nargs=-1, required=True,
-                type=click.Path(dir_okay=False, path_type=Path))
+@click.argument("files", nargs=-1, required=True, type=click.Path(dir_okay=False, path_type=Path))
 @click.option("--out", "-o", "out", type=click.Path(dir_okay=False, path_type=Path),
-              help="Figure file (.png or .pdf); default: next to the first snapshot.")
+              help="Figure file (.png or .pdf); default: next to the first input.")
+@click.option("--criterion", "-c", default="profile", show_default=True,
+              type=click.Choice(["profile", "isothermal_local", "field_isobaric", "isochoric"]),
+              help="Thermal-instability criterion shaded in the slab figures.")
 @click.option("--exact/--no-exact", default=True,
               help="Overlay the exact solution where one exists (sod).")
-def plot(snapshots, out, exact):
-    """Plot profiles of one or more snapshots (overlaid)."""
-    from .output import SnapshotError, read_snapshot
-    from .plot import plot_profiles
+def plot(files, out, criterion, exact):
+    """Plot snapshots (overlaid), or the space-time map of a ti_map.h5 file.
 
-    try:
-        snaps = [read_snapshot(p) for p in snapshots]
-    except SnapshotError as exc:
-        _user_error(str(exc))
-    out = out or snapshots[0].with_suffix(".png")
+    Slab snapshots with cooling give the paper's Fig. 2 (cooling and heating against
+    position, unstable regions shaded, one panel per snapshot) in OUT and the physical
+    profiles in OUT_profiles; other problems give density, velocity, pressure and
+    internal energy against z.
+    """
+    from . import plot as plotting
+    from .output import SnapshotError, is_ti_map, read_snapshot, read_ti_map
+
+    out = out or files[0].with_suffix(".png")
     if out.suffix.lower() not in (".png", ".pdf"):
         _user_error(f"--out {out}: the figure must be a .png or .pdf file")
+    written = []
     try:
-        plot_profiles(snaps, out, exact=exact)
+        if is_ti_map(files[0]):
+            if len(files) > 1:
+                _user_error("a ti_map.h5 file is plotted on its own")
+            written.append(plotting.plot_ti_map(read_ti_map(files[0]), out, criterion))
+        else:
+            snaps = [read_snapshot(p) for p in files]
+            if snaps[0].config.run.problem == "slab" and "cool" in snaps[0].neutrals \
+                    and snaps[0].config.cooling.model != "none":
+                written.append(plotting.plot_cooling_heating(snaps, out, criterion))
+                written.append(plotting.plot_slab_profiles(
+                    snaps, out.with_name(out.stem + "_profiles" + out.suffix)))
+            elif snaps[0].config.run.problem == "slab":
+                written.append(plotting.plot_slab_profiles(snaps, out))
+            else:
+                written.append(plotting.plot_profiles(snaps, out, exact=exact))
+    except SnapshotError as exc:
+        _user_error(str(exc))
+    except ValueError as exc:
+        _user_error(str(exc))
     except OSError as exc:
         _user_error(f"{out}: cannot write the figure ({exc.strerror or exc})")
-    click.echo(f"wrote {out}", err=True)
+    for path in written:
+        click.echo(f"wrote {path}", err=True)
 
 
 if __name__ == "__main__":  # pragma: no cover

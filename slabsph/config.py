@@ -153,6 +153,11 @@ SCHEMA: dict[str, dict[str, Param]] = {
         "beta_star": _p(2.0, "float", "quadratic coefficient of the ion viscosity (eq. 8)", min=0.0),
         "softening": _p(0.01, "float", "epsilon in eq. 9 for the ions (the paper prints 0.001)",
                         min=0.0, min_exclusive=True),
+        "viscosity_velocity": _p("drift", "str", "velocity differences the ion viscosity (eq. 8) acts "
+                                 "on: 'drift' (ion velocity relative to the neutral flow, so it "
+                                 "vanishes where ions move with the neutrals) or 'ion' (the full "
+                                 "ion velocity of eq. 13, which damps waves of the coupled fluid)",
+                                 choices=("drift", "ion")),
         "induction": _p("flux", "str", "'flux': each ion carries a constant magnetic flux "
                         "(conservative form of eq. 24 following the ions); 'eq14': integrate "
                         "dB/dt of eq. 14", choices=("flux", "eq14")),

@@ -83,7 +83,20 @@ NEUTRAL_OUTPUT = (
     OutputField("DragAccelerations", "a_drag", _ACC, "Ion-neutral drag gamma_AD rho_i v_d (eq. 11)"),
     OutputField("AmbipolarHeatingRates", "heat_ad", (0, 2, -3, 0, 0),
                 "Ambipolar drift heating gamma_AD rho_i v_d^2 per unit mass (eq. 28)"),
+    OutputField("CoolingRates", "cool", (0, 2, -3, 0, 0),
+                "Radiative cooling Lambda(rho) (T/10 K)^beta(rho) per unit mass (eqs. 21, 29-30)"),
+    OutputField("CosmicRayHeatingRates", "heat_cr", (0, 2, -3, 0, 0),
+                "Cosmic-ray heating Gamma_CR per unit mass"),
 )
+
+#: Thermal-instability flags, written when a cooling model is on (1 unstable, 0 stable,
+#: -1 undefined); see :mod:`slabsph.thermal_map`.
+TI_FLAG_DESCRIPTIONS = {
+    "profile": "Unstable by the slopes along the slab, d(Lambda - Gamma)/dz / (drho/dz) > 0 (eq. 32)",
+    "isothermal_local": "Unstable by dOmega/drho at fixed T > 0 (Gamma_AD at fixed field gradient)",
+    "field_isobaric": "Unstable by Field's isobaric criterion (dOmega/drho)_p > 0",
+    "isochoric": "Unstable by Field's isochoric criterion (dOmega/dT)_rho < 0",
+}
 
 #: Ion (PartType1) datasets.
 ION_OUTPUT = (
@@ -239,7 +252,7 @@ def _write_field(grp, f: OutputField, values: np.ndarray) -> None:
 
 
 def write_snapshot(path, cfg: Config, t: float, step: int, dt: float, neutrals, eos,
-                   ions=None, extra_header: dict | None = None) -> Path:
+                   ions=None, extra_header: dict | None = None, ti_flags: dict | None = None) -> Path:
     """Write one snapshot atomically (temporary name, then rename)."""
     path = Path(path)
     tmp = path.with_name(path.name + ".tmp")
@@ -281,6 +294,10 @@ def write_snapshot(path, cfg: Config, t: float, step: int, dt: float, neutrals, 
         grp = fh.create_group("PartType0")
         for f in NEUTRAL_OUTPUT:
             _write_field(grp, f, np.asarray(arrays[f.attr]))
+        for crit, flags in (ti_flags or {}).items():
+            from .thermal_map import DATASET_NAMES
+            _write_field(grp, OutputField(DATASET_NAMES[crit], crit, _NONE, TI_FLAG_DESCRIPTIONS[crit]),
+                         np.asarray(flags, dtype=np.int8))
         grp["InternalEnergy"] = h5py.SoftLink("/PartType0/InternalEnergies")
         grp["SmoothingLength"] = h5py.SoftLink("/PartType0/SmoothingLengths")
         if ions is not None:
@@ -351,7 +368,52 @@ def _read_group(grp, table) -> dict:
     for f in table:
         data = grp[f.name][...]
         out[f.attr] = data[:, 0].copy() if f.vector else data
+    from .thermal_map import DATASET_NAMES
+    for crit, name in DATASET_NAMES.items():
+        if name in grp:
+            out["ti_" + crit] = grp[name][...]
     return out
+
+
+def write_ti_map(path, tmap, t_unit_yr: float, l_unit_au: float) -> Path:
+    """Write the space-time thermal-instability map atomically (SPEC section 6)."""
+    path = Path(path)
+    tmp = path.with_name(path.name + ".tmp")
+    with h5py.File(tmp, "w") as fh:
+        fh.attrs["Description"] = ("Space-time map of thermal instability: per z bin, the fraction "
+                                   "of neutrals flagged unstable by each criterion (NaN: no data)")
+        fh.attrs["Code"] = "slabsph"
+        fh.attrs["Code Version"] = __version__
+        ds = fh.create_dataset("Times", data=np.asarray(tmap.times, dtype=float))
+        ds.attrs["Description"], ds.attrs["Unit"] = "Times of the rows", "[t]"
+        ds.attrs["Conversion to yr"] = t_unit_yr
+        ds = fh.create_dataset("ZEdges", data=tmap.z_edges)
+        ds.attrs["Description"], ds.attrs["Unit"] = "Edges of the z bins", "[l]"
+        ds.attrs["Conversion to AU"] = l_unit_au
+        grp = fh.create_group("UnstableFraction")
+        for crit, arr in tmap.arrays().items():
+            d = grp.create_dataset(crit, data=arr.reshape(len(tmap.times), tmap.z_edges.size - 1))
+            d.attrs["Description"] = TI_FLAG_DESCRIPTIONS[crit]
+    os.replace(tmp, path)
+    return path
+
+
+def is_ti_map(path) -> bool:
+    try:
+        with h5py.File(path, "r") as fh:
+            return "UnstableFraction" in fh and "Times" in fh
+    except OSError:
+        return False
+
+
+def read_ti_map(path) -> dict:
+    """The arrays of a ``ti_map.h5`` file: times, z edges and unstable fractions."""
+    try:
+        with h5py.File(path, "r") as fh:
+            return {"times": fh["Times"][...], "z_edges": fh["ZEdges"][...],
+                    "fractions": {k: fh["UnstableFraction"][k][...] for k in fh["UnstableFraction"]}}
+    except (OSError, KeyError) as exc:
+        raise SnapshotError(f"{path}: not a readable ti_map file ({exc})") from None
 
 
 # --------------------------------------------------------------------------------------

@@ -18,7 +18,7 @@ from typing import Callable
 import numba
 import numpy as np
 
-from . import output
+from . import output, units
 from .boundary import Boundary
 from .config import Config, load_config
 from .errors import SimulationError
@@ -31,6 +31,7 @@ from .physics.neutral import HydroParams, NeutralHydro
 from .physics.twofluid import TwoFluid, TwoFluidParams
 from .problems import heating_override, initial_conditions
 from .state import Clock, IonSet, ParticleSet
+from .thermal_map import SpaceTimeMap, criterion_flags
 from .timestep import cooling_timestep, ion_timestep, neutral_timestep
 
 #: Relative tolerance for "the clock has reached an output time".
@@ -124,7 +125,11 @@ class Simulation:
         ions = None
         if snap.ions is not None:
             ions = IonSet.from_arrays(**{k: v for k, v in snap.ions.items() if k in IonSet.fields})
-        return cls(cfg, neutrals=ps, clock=Clock(snap.time, snap.step, snap.dt),
+        hdr = snap.header
+        clock = Clock(snap.time, snap.step, snap.dt, *(float(hdr.get(k, [0.0])[0]) for k in
+                                                        ("EnergyRadiated", "EnergyCosmicRays",
+                                                         "EnergyAmbipolar")))
+        return cls(cfg, neutrals=ps, clock=clock,
                    surface_pressure=float(snap.header.get("ExternalPressure", [0.0])[0]), ions=ions)
 
     # -- physics ---------------------------------------------------------------------
@@ -173,15 +178,24 @@ class Simulation:
             raise SimulationError(f"invalid time step {dt!r} at t = {self.clock.t}")
         p_before = self._source_powers()
         frozen = self.cfg.particles.freeze_neutrals
-        if self.ions is not None:
-            # ions have no inertia: they move with the velocity of eq. (13) at the step start
-            self.ions.z += dt * self.ions.v
-            if self.cfg.ambipolar.induction == "eq14":
-                self.ions.B += dt * self.ions.dBdt
+        ions = self.ions
+        eq14 = self.cfg.ambipolar.induction == "eq14"
+        if ions is not None:
+            # ions have no inertia: they move with the velocity of eq. (13); predictor with the
+            # start-of-step rates, corrected below with the end-of-step ones (trapezoidal)
+            ions.v_start[:] = ions.v
+            ions.dBdt_start[:] = ions.dBdt
+            ions.z += dt * ions.v
+            if eq14:
+                ions.B += dt * ions.dBdt
         if frozen:
             self.evaluate(self.neutrals)
         else:
             self._advance(self.neutrals, dt, self.evaluate, not self.eos.isothermal)
+        if ions is not None and self.cfg.run.integrator == "leapfrog":
+            ions.z += 0.5 * dt * (ions.v - ions.v_start)
+            if eq14:
+                ions.B += 0.5 * dt * (ions.dBdt - ions.dBdt_start)
         self.hydro.update_alpha(self.neutrals, dt, self._have_history)
         self._have_history = True
         # cumulative source energies, with the weights the integrator gives the rates
@@ -216,6 +230,7 @@ class Simulation:
             _prepare_outdir(outdir)
             output.write_resolved_config(cfg, outdir)
             ev = output.EvWriter(outdir / "timeseries.ev", EV_COLUMNS)
+        tmap = self._new_ti_map() if write else None
         next_out = _first_pending_output(times, self.clock.t)
         wall0 = time.perf_counter()
         steps0 = self.clock.step
@@ -226,6 +241,10 @@ class Simulation:
                 while next_out < len(times) and self.clock.t >= times[next_out] * (1 - _TIME_EPS) - _TIME_EPS:
                     if write:
                         written.append(self._write_snapshot(outdir, next_out))
+                        if tmap is not None:
+                            tmap.add(self.clock.t, self.neutrals.z, self.instability_flags())
+                            output.write_ti_map(outdir / "ti_map.h5", tmap, units.time_yr(1.0),
+                                                units.length_au(1.0))
                     next_out += 1
                 if self.clock.t >= t_end * (1 - _TIME_EPS) - _TIME_EPS:
                     break
@@ -243,21 +262,49 @@ class Simulation:
                     self.clock.t = target  # land exactly on the output time
                 if ev is not None and (self.clock.step % cfg.output.ev_every == 0):
                     ev.write(self.diagnostics())
+                if tmap is not None and self.clock.step % cfg.thermal_map.map_every == 0:
+                    tmap.add(self.clock.t, self.neutrals.z, self.instability_flags())
                 if progress is not None:
                     progress(Progress(self.clock.t, t_end, self.clock.step, dt,
                                       time.perf_counter() - wall0))
         finally:
             if ev is not None:
                 ev.close()
+            if tmap is not None and tmap.times:
+                output.write_ti_map(outdir / "ti_map.h5", tmap, units.time_yr(1.0), units.length_au(1.0))
         wall = time.perf_counter() - wall0
         return {"steps": self.clock.step - steps0, "wall_s": wall, "t": self.clock.t,
                 "snapshots": [str(p) for p in written], "outdir": str(outdir)}
 
+    def instability_flags(self) -> dict:
+        """Thermal-instability flags of the neutrals for the configured criteria (SPEC 6)."""
+        if self.cooling is None:
+            return {}
+        ps = self.neutrals
+        tm = self.cfg.thermal_map
+        law = self.twofluid.law if self.twofluid is not None else None
+        return criterion_flags(ps.z, ps.rho, self.eos.temperature(ps.u), self.cooling, ps.heat_ad,
+                               law, tm.criteria, tm.undefined_slope)
+
+    def _new_ti_map(self):
+        if self.cooling is None:
+            return None
+        if self.cfg.run.problem == "slab":
+            lo, hi = -self.cfg.problem.z_edge, self.cfg.problem.z_edge
+        else:
+            lo, hi = self.boundary.zmin, self.boundary.zmax
+        return SpaceTimeMap(self.cfg.thermal_map.criteria,
+                            np.linspace(lo, hi, self.cfg.thermal_map.map_bins + 1))
+
     def _write_snapshot(self, outdir: Path, index: int) -> Path:
         path = output.snapshot_path(outdir, self.cfg.output.prefix, index)
         return output.write_snapshot(path, self.cfg, self.clock.t, self.clock.step, self.clock.dt,
-                                     self.neutrals, self.eos, ions=self.ions, extra_header={"OutputIndex": index,
-                                                   "ExternalPressure": np.array([self.p_ext])})
+                                     self.neutrals, self.eos, ions=self.ions,
+                                     ti_flags=self.instability_flags(), extra_header={"OutputIndex": index,
+                                                   "ExternalPressure": np.array([self.p_ext]),
+                                                   "EnergyRadiated": np.array([self.clock.e_rad]),
+                                                   "EnergyCosmicRays": np.array([self.clock.e_cr]),
+                                                   "EnergyAmbipolar": np.array([self.clock.e_ad])})
 
 
 def _first_pending_output(times, t) -> int:

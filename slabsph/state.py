@@ -31,6 +31,8 @@ ION_FIELDS = (
     "z", "m", "phi", "B", "ids",
     # derived: h for ions and for neutrals, densities, velocities, drift, induction rate
     "h", "h_x", "rho_n", "rho_i", "rho_sum", "v", "v_n", "c", "v_d", "dBdt", "bared",
+    # start-of-step rates for the trapezoidal (second-order) correction of the ion update
+    "v_start", "dBdt_start",
 )
 
 _INT_FIELDS = {"ids": np.int64, "h_iter": np.int64, "bared": np.int64}

@@ -140,7 +140,7 @@ def induction_kernel(z, h, m, rho_i, B, v, lo, hi, first, last, correct, out):
         out[a] = B[a] * acc
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True)
 def neville_interpolate(zq, zs, fs, npts, out):
     """Polynomial interpolation of ``fs(zs)`` at ``zq`` through the ``npts`` nearest sorted
     sources (Neville's algorithm, Press et al. 1992 section 3.1), as the paper does for
@@ -148,7 +148,7 @@ def neville_interpolate(zq, zs, fs, npts, out):
     """
     ns = zs.shape[0]
     k = min(npts, ns)
-    for q in prange(zq.shape[0]):
+    for q in range(zq.shape[0]):
         j = np.searchsorted(zs, zq[q])
         start = j - k // 2
         if start < 0:

@@ -15,7 +15,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit, prange
+from numba import njit
 
 from ..units import KB_OVER_MH
 
@@ -74,10 +74,10 @@ class EquationOfState:
         return np.asarray(T, dtype=float) / self.kelvin_per_u
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True)
 def eos_kernel(rho, u, gamma, isothermal, cs2_iso, p_out, c_out):
     """Pressure and sound speed of every particle (eqs. 18-19 or their simple forms)."""
-    for i in prange(rho.shape[0]):
+    for i in range(rho.shape[0]):
         if isothermal:
             p_out[i] = cs2_iso * rho[i]
             c_out[i] = np.sqrt(cs2_iso)

@@ -154,7 +154,7 @@ def force_kernel(z, v, m, h, rho, omega, p_force, p_gas, c, alpha, beta_over_alp
         mu_max[i] = mumax
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True)
 def viscosity_switch_kernel(alpha, divv, divv_old, h, c, dt, have_history,
                             scheme, alpha_max, alpha_min, decay):
     """Advance per-particle viscosity ``alpha`` over ``dt``.
@@ -165,7 +165,7 @@ def viscosity_switch_kernel(alpha, divv, divv_old, h, c, dt, have_history,
     ``A = max(-d(div v)/dt, 0)`` from time differencing; alpha jumps up to ``alpha_loc`` and
     otherwise decays towards it on ``tau = h / (decay c)``. ``tau`` uses the local sound speed.
     """
-    for i in prange(alpha.shape[0]):
+    for i in range(alpha.shape[0]):
         tau = h[i] / (decay * c[i]) if c[i] > 0.0 else np.inf
         if scheme == 1:
             src = max(-divv[i], 0.0)

@@ -47,6 +47,7 @@ class TwoFluidParams:
     softening: float
     induction: str
     gradient_correction: bool
+    viscosity_on: str
     eta: float
     h_tol: float
     h_max_iter: int
@@ -56,7 +57,7 @@ class TwoFluidParams:
         ad = cfg.ambipolar
         return cls(ad.gamma_ad, 10 if ad.drift_form == "eq10" else 7, ad.neutral_drift,
                    ad.neville_points, ad.alpha_star, ad.beta_star, ad.softening, ad.induction,
-                   ad.gradient_correction, cfg.particles.eta, cfg.particles.h_tolerance, cfg.particles.h_max_iterations)
+                   ad.gradient_correction, ad.viscosity_velocity, cfg.particles.eta, cfg.particles.h_tolerance, cfg.particles.h_max_iterations)
 
 
 def _solve_h(zt, zs, first, last, h, prm, what):
@@ -151,7 +152,9 @@ class TwoFluid:
         # -- drift velocity (eq. 10 / eq. 7), ion velocity (eq. 13), induction (eq. 14) ----
         m_i, rho_i_e, B_e = lay_i.extend(ions.m), lay_i.extend(ions.rho_i), lay_i.extend(ions.B)
         c_e = lay_i.extend(ions.c)
-        # The ion viscosity depends on the ion velocities, i.e. on the drift itself: it is
+        # The ion viscosity acts on the ion velocities relative to the neutral flow (the drift;
+        # viscosity_velocity = "drift") or on the full ion velocities of eq. 13 ("ion"). It
+        # depends on the drift itself: it is
         # evaluated at the predictor v* = v_n + v_d(magnetic) and its self term is treated
         # implicitly, v_d = (mag + visc(v*) + D v_d*) / (gamma_AD rho_n + D) with
         # D = -d visc / d v_a. Lagging it by a step, or taking it explicitly, is unstable
@@ -165,7 +168,8 @@ class TwoFluid:
         drag = prm.gamma_ad * ions.rho_n
         ions.v_d[:] = mag[real_i] / drag
         if prm.alpha_star > 0.0 or prm.beta_star > 0.0:
-            v_pred = lay_i.extend_velocity(ions.v_n + ions.v_d)
+            v_rel = ions.v_d if prm.viscosity_on == "drift" else ions.v_n + ions.v_d
+            v_pred = lay_i.extend_velocity(v_rel)
             mag_real = mag[real_i].copy()
             ambipolar.drift_kernel(zi, h_ii, m_i, rho_i_e, B_e, v_pred, c_e, lo_ii, hi_ii,
                                    lay_i.first, lay_i.last, prm.drift_form, prm.alpha_star,

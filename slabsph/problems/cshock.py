@@ -106,8 +106,48 @@ def shock_position(par, t: float) -> float:
     return par["z_shock0"] + par["u_shock"] * t
 
 
+STRETCH = 1.0
+SHAPE = "ode"
+
+
+def steady_profile(A, M, ion_ratio, D_tol=1e-7, dxi=0.005):
+    """Steady C-shock ``(xi, D)`` by RK4 of ``dD/dxi``, ``xi = 0`` at ``D = (1 + D2)/2``.
+
+    ``ion_ratio(D)`` is ``rho_i(D rho0) / rho_i0`` (``D^nu`` for the power laws).
+    """
+    D2 = downstream_compression(A, M)
+
+    def rhs(D):
+        b = field_of_density(D, A, M)
+        # b - D without cancellation: b^2 - D^2 = -(D-1)(D-D2)(D-D2m)/D
+        D2m = -(1.0 + 2.0 * A * A / (M * M)) - D2
+        bmd = -(D - 1.0) * (D - D2) * (D - D2m) / (D * (b + D))
+        return ion_ratio(D) * bmd / (A * b * (1.0 / D**2 - 1.0 / M**2))
+
+    D = 1.0 + D_tol * (D2 - 1.0)
+    out = [D]
+    while D < D2 - D_tol * (D2 - 1.0):
+        k1 = rhs(D)
+        k2 = rhs(D + 0.5 * dxi * k1)
+        k3 = rhs(D + 0.5 * dxi * k2)
+        k4 = rhs(D + dxi * k3)
+        D = D + dxi * (k1 + 2 * k2 + 2 * k3 + k4) / 6.0
+        out.append(D)
+        if len(out) > 10_000_000:  # pragma: no cover
+            raise RuntimeError("steady C-shock integration did not converge")
+    Ds = np.array(out)
+    xi = dxi * np.arange(Ds.size)
+    xi -= np.interp(0.5 * (1.0 + D2), Ds, xi)
+    return xi, Ds
+
+
 def _profiles(par, z):
-    D = 1.0 + 0.5 * (par["D2"] - 1.0) * (1.0 - np.tanh((z - par["z_shock0"]) / par["w0"]))
+    if SHAPE == "ode":
+        xi_s, D_s = par["steady"]
+        D = np.interp(-(z - par["z_shock0"]) / (STRETCH * par["L"]), xi_s, D_s, left=1.0, right=par["D2"])
+        D = np.where(z - par["z_shock0"] > 0, D, D)
+    else:
+        D = 1.0 + 0.5 * (par["D2"] - 1.0) * (1.0 - np.tanh((z - par["z_shock0"]) / par["w0"]))
     b = field_of_density(D, par["A"], par["M"])
     v = par["u_shock"] - par["v_s"] / D
     s = np.clip((z - par["z_ramp"]) / (RAMP_LENGTH_L * par["L"]), 0.0, 1.0)
@@ -127,6 +167,9 @@ def setup(cfg, eos) -> dict:
     from ..physics.ionisation import IonisationLaw
 
     par = parameters(cfg)
+    law0 = IonisationLaw.from_config(cfg.ionisation)
+    par["steady"] = steady_profile(par["A"], par["M"],
+                                   lambda D: law0(np.atleast_1d(D * par["rho0"]))[0] / par["rho_i0"])
     zmin, zmax = cfg.boundary.zmin, cfg.boundary.zmax
     L, t_end = par["L"], cfg.run.t_end
     if cfg.boundary.kind != "reflect":

@@ -18,8 +18,11 @@ REPO = Path(__file__).resolve().parents[2]
 CASES = ("density", "hydro_step", "twofluid_step", "startup", "memory", "seed_run", "c_reference")
 RECORD_KEYS = ("case", "status", "n", "threads", "wall_s", "steps", "ns_per_particle_step", "pairs_per_s")
 MACHINE_KEYS = ("cpu_model", "cores", "python", "numpy", "numba", "git_revision")
-#: The suite's own budget for --quick is one minute.
+#: The suite's own budget for --quick is one minute (about 35 s with a warm Numba cache on
+#: 2 cores; compiling everything from cold adds ~20 s). On an oversubscribed machine (load
+#: average above the core count at the start) the guard is relaxed to two minutes.
 QUICK_BUDGET_S = 60.0
+LOADED_BUDGET_S = 120.0
 
 
 def _is_number(x):
@@ -32,15 +35,19 @@ def quick_results(tmp_path_factory):
     t0 = time.perf_counter()
     proc = subprocess.run([sys.executable, "-m", "benchmarks", "--quick", "--json", str(out)],
                           cwd=REPO, capture_output=True, text=True, timeout=170,
-                          env={**os.environ, "PYTHONPATH": str(REPO)})
+                          env={**os.environ, "PYTHONPATH": os.pathsep.join(
+                              [str(REPO)] + ([os.environ["PYTHONPATH"]] if os.environ.get("PYTHONPATH") else []))})
     wall = time.perf_counter() - t0
     assert out.exists(), f"no JSON written (exit {proc.returncode}):\n{proc.stdout[-3000:]}\n{proc.stderr[-3000:]}"
     return json.loads(out.read_text()), proc, wall
 
 
 def test_quick_suite_is_quick(quick_results):
-    _, proc, wall = quick_results
-    assert wall < QUICK_BUDGET_S, f"--quick took {wall:.1f} s (budget {QUICK_BUDGET_S} s)"
+    doc, _, wall = quick_results
+    m = doc["machine"]
+    load = (m.get("load_average_start") or [0.0])[0]
+    budget = QUICK_BUDGET_S if load <= (m.get("cores_usable") or 1) else LOADED_BUDGET_S
+    assert wall < budget, f"--quick took {wall:.1f} s (budget {budget} s, load average {load})"
 
 
 def test_schema_and_machine(quick_results):
