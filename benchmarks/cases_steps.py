@@ -11,7 +11,6 @@ import tempfile
 import time
 
 import numba
-import numpy as np
 
 from .common import (SEED_CONFIG, Settings, count_force_pairs, failed, jittered_lattice, log,
                      record, skipped, summarise, time_samples, toml_string)

@@ -145,12 +145,23 @@ def boundary_bands(z, h, band: float, n_fit: int):
             (upper_band, np.arange(n - n_hi - n_fit, n - n_hi)))
 
 
-def extrapolate_linear(z, values, band_idx, fit_idx) -> None:
-    """Replace ``values[band_idx]`` by the least-squares line through ``(z, values)[fit_idx]``."""
+def extrapolate_linear(x, values, band_idx, fit_idx) -> None:
+    """Replace ``values[band_idx]`` by the least-squares line through ``(x, values)[fit_idx]``.
+
+    Limited: a band value may not differ from the line's value at the nearest fit
+    particle by more than the line varies across the fit particles. The limiter is
+    inactive for smooth rates (the band is thinner than the fit set, so an equilibrium's
+    linear rates extrapolate exactly) and stops the overshoot that a steep front next
+    to the surface would otherwise drive into the boundary particles.
+    """
     if band_idx.size == 0:
         return
-    zf = z[fit_idx]
-    zc = zf.mean()
-    dz = zf - zc
-    slope = np.dot(dz, values[fit_idx] - values[fit_idx].mean()) / np.dot(dz, dz)
-    values[band_idx] = values[fit_idx].mean() + slope * (z[band_idx] - zc)
+    xf = x[fit_idx]
+    xc = xf.mean()
+    dx = xf - xc
+    slope = np.dot(dx, values[fit_idx] - values[fit_idx].mean()) / max(np.dot(dx, dx), 1e-300)
+    line = values[fit_idx].mean() + slope * (x[band_idx] - xc)
+    nearest = fit_idx[np.argmin(np.abs(xf[:, None] - x[band_idx][None, :]).min(axis=1))]
+    v_near = values[fit_idx].mean() + slope * (x[nearest] - xc)
+    spread = abs(slope) * (xf.max() - xf.min())
+    values[band_idx] = np.clip(line, v_near - spread, v_near + spread)

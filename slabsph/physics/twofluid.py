@@ -5,12 +5,12 @@ After the neutral densities (eq. 3) are known, :meth:`TwoFluid.evaluate`
 1. sorts the ions, builds their ghosts, and solves the smoothing lengths that keep a
    fixed neighbour number: ions among ions, ions among neutrals, neutrals among ions;
 2. interpolates the neutral density (SPH summation), velocity and sound speed at the ions;
-3. sets the ion density from the ionisation law (eq. 4) at both species and updates the
-   ion masses by eq. (5), ``m_a <- m_a rho_i,a / sum_b m_b W_ab``, so that the ion
-   summation density (eq. 6) follows eq. (4);
+3. sets the ion density from the ionisation law (eq. 4) at both species and the ion
+   masses by eq. (5) in closed form, ``m_a = rho_i,a V_a`` with the SPH volume
+   ``V_a = 1 / sum_b W_ab``, so that the ion summation density (eq. 6) follows eq. (4);
 4. gets the field: each ion carries a constant magnetic flux ``phi_a`` (the field is
    frozen into the ions, eq. 24 following the ions; ``induction = "flux"``), so
-   ``B_a = phi_a rho_i,a / m_a`` and the flux ``sum_a m_a B_a / rho_i,a`` is conserved to
+   ``B_a = phi_a / V_a`` and the flux ``sum_a m_a B_a / rho_i,a`` is conserved to
    round-off; with ``induction = "eq14"`` B is integrated with eq. (14) instead;
 5. computes the drift velocity (eq. 10, or eq. 7) with the ion viscosity (eqs. 8-9),
    the ion velocity (eq. 13) and the induction rate (eq. 14);
@@ -28,7 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..boundary import _band_size
+from ..boundary import _band_size, extrapolate_linear
 from ..errors import SmoothingLengthError
 from ..kernels import SUPPORT
 from ..neighbours import number_density_h, pair_ranges
@@ -127,27 +127,35 @@ class TwoFluid:
 
         # -- boundary bands and bared ions (free slab) --------------------------------------
         band = np.zeros(ni, dtype=bool)
-        if bnd.kind == "extrapolate":
+        if not bnd.has_ghosts:
+            # bared ions (beyond the last neutral) join the boundary region (paper, sec. II)
             bared = (ions.z < neutrals.z[0]) | (ions.z > neutrals.z[-1])
             ions.bared[:] = bared
+            band |= bared
+        if bnd.kind == "extrapolate":
             n_lo = _band_size(ions.z - ions.z[0], ions.h, bnd.band)
             n_hi = _band_size((ions.z[-1] - ions.z)[::-1], ions.h[::-1], bnd.band)
             band[:n_lo] = True
             band[ni - n_hi:] = True
-            band |= bared
 
         # -- ion masses (eq. 5) and field ----------------------------------------------------
+        # Each ion's volume is its SPH number-density volume V_a = 1 / sum_b W_ab = h_a / eta,
+        # so eq. (5) in closed form gives m_a = rho_i,a V_a: the summation density (eq. 6)
+        # then follows eq. (4), and m_a / rho_i,a = V_a holds exactly. The field is the flux
+        # an ion carries per volume, B_a = phi_a / V_a, so sum_a m_a B_a / rho_i,a = sum_a phi_a.
+        # (Updating m by the ratio rho_i / sum_b m_b W_ab instead leaves odd-even mass modes
+        # that the kernel sum cannot see, and B = phi rho_i / m then zigzags.)
+        vol = ions.h / prm.eta
+        ions.m[:] = ions.rho_i * vol
         lo_ii, hi_ii = _ranges(zi, h_ii, zi, h_ii)
         rho_sum = np.empty(zi.shape[0])
         ambipolar.gather_sum(zi, h_ii, lay_i.first, lay_i.last, lay_i.extend(ions.m), lo_ii, hi_ii,
                              rho_sum)
         ions.rho_sum[:] = rho_sum[real_i]
-        update = ~band
-        ions.m[update] *= ions.rho_i[update] / ions.rho_sum[update]
         if prm.induction == "flux" or initial:
-            ions.B[:] = ions.phi * ions.rho_i / ions.m
+            ions.B[:] = ions.phi / vol
         else:
-            ions.phi[:] = ions.m * ions.B / ions.rho_i
+            ions.phi[:] = ions.B * vol
 
         # -- drift velocity (eq. 10 / eq. 7), ion velocity (eq. 13), induction (eq. 14) ----
         m_i, rho_i_e, B_e = lay_i.extend(ions.m), lay_i.extend(ions.rho_i), lay_i.extend(ions.B)
@@ -202,15 +210,13 @@ class TwoFluid:
 
     @staticmethod
     def _extrapolate_ion_bands(sigma, values, band):
-        """Linear fit of ``values`` over the next inner ions, in the column-mass coordinate."""
+        """Limited linear fit of ``values`` over the next inner ions, in the column-mass
+        coordinate (:func:`slabsph.boundary.extrapolate_linear`)."""
         n = values.shape[0]
         inner = np.nonzero(~band)[0]
         if inner.size < 4:
             raise ValueError("too few interior ions for the boundary extrapolation")
         k = min(8, inner.size // 2)
-        for fit, sel in ((inner[:k], band & (np.arange(n) < inner[0] + 1)),
-                         (inner[-k:], band & (np.arange(n) > inner[-1] - 1))):
-            x = sigma[fit]
-            xc = x.mean()
-            slope = np.dot(x - xc, values[fit] - values[fit].mean()) / max(np.dot(x - xc, x - xc), 1e-300)
-            values[sel] = values[fit].mean() + slope * (sigma[sel] - xc)
+        idx = np.arange(n)
+        extrapolate_linear(sigma, values, np.nonzero(band & (idx < inner[0]))[0], inner[:k])
+        extrapolate_linear(sigma, values, np.nonzero(band & (idx > inner[-1]))[0], inner[-k:])

@@ -68,6 +68,9 @@ def setup(cfg, eos) -> dict:
     b_field = np.sqrt(2.0 * prm.alpha0 * p_gas)          # B^2 / (2 mu0) = alpha0 p, mu0 = 1
     rho_edge = prm.rho0 / np.cosh(prm.z_edge / zi) ** 2
     two_fluid = cfg.magnetic.model == "two_fluid"
+    # the neutrals' own pressure at the surface; in the ideal-MHD limit they also carry the
+    # field's (with two fluids the magnetic pressure acts on the ions, eq. 10)
+    surface = isothermal_cs2(cfg, eos) * rho_edge * (1.0 if two_fluid else 1.0 + prm.alpha0)
     out = {
         "z": z,
         "v": np.zeros(n),
@@ -75,7 +78,7 @@ def setup(cfg, eos) -> dict:
         "u": u,
         "h": cfg.particles.eta * m / rho,
         "b_per_rho": np.zeros(n) if two_fluid else b_field / rho,
-        "surface_pressure": (1.0 + prm.alpha0) * isothermal_cs2(cfg, eos) * rho_edge,
+        "surface_pressure": surface,
     }
     if two_fluid:
         out["ions"] = _ions(cfg, eos, zi)
