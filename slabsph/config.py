@@ -59,7 +59,8 @@ SCHEMA: dict[str, dict[str, Param]] = {
         "integrator": _p("leapfrog", "str",
                          "time integrator: kick-drift-kick 'leapfrog' (2nd order) or the paper's 'euler'",
                          choices=("leapfrog", "euler")),
-        "threads": _p(0, "int", "Numba threads (0 = all cores)", min=0),
+        "threads": _p(0, "int", "Numba threads; 0 = automatic: one thread below 20000 particles "
+                      "(where a parallel region costs more than it saves), else all cores", min=0),
         "max_steps": _p(10_000_000, "int", "stop with an error after this many steps", min=1),
         "seed": _p(12345, "int", "random seed for any random initial perturbation", min=0),
     },

@@ -59,8 +59,7 @@ class Simulation:
     def __init__(self, cfg: Config, neutrals: ParticleSet | None = None, clock: Clock | None = None,
                  surface_pressure: float = 0.0, ions: IonSet | None = None):
         self.cfg = cfg
-        if cfg.run.threads > 0:
-            numba.set_num_threads(min(cfg.run.threads, numba.config.NUMBA_NUM_THREADS))
+        numba.set_num_threads(_thread_count(cfg))
         self.eos = EquationOfState.from_config(cfg.eos)
         self.boundary = Boundary.from_config(cfg.boundary)
         self.hydro_params = HydroParams.from_config(cfg)
@@ -305,6 +304,19 @@ class Simulation:
                                                    "EnergyRadiated": np.array([self.clock.e_rad]),
                                                    "EnergyCosmicRays": np.array([self.clock.e_cr]),
                                                    "EnergyAmbipolar": np.array([self.clock.e_ad])})
+
+
+#: Below this many particles (all species) the automatic thread count is 1.
+AUTO_SERIAL_BELOW = 20_000
+
+
+def _thread_count(cfg) -> int:
+    """Threads for the Numba kernels: configured, or automatic (see [run] threads)."""
+    available = numba.config.NUMBA_NUM_THREADS
+    if cfg.run.threads > 0:
+        return min(cfg.run.threads, available)
+    n = cfg.particles.n_neutral + cfg.particles.n_ion
+    return 1 if n < AUTO_SERIAL_BELOW else available
 
 
 def _first_pending_output(times, t) -> int:

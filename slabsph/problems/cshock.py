@@ -33,8 +33,9 @@ downstream ``D = D2``; the lab velocity from the constant shock-frame mass flux,
 tests that the two-fluid SPH holds this structure, moves it at ``u_sh`` and keeps the
 downstream state (the verification test compares it with an independent integration of
 the ODE, ``tests/helpers/analytic.py``, after many ion diffusion times and about one
-neutral flow time through the shock). The test is decisive: a 25% error in the drag
-coefficient moves the profile 8-10% (L1) away from the reference within 30 ``L/v_s``.
+neutral flow time through the shock). The test is decisive: with a 25% error in the
+drag coefficient, within 30 ``L/v_s`` the downstream density falls 9% short, the
+profile is 5-10% (L1) off the reference and the structure is 10% unsteady.
 
 Why not the classical start (uniform upstream flow slammed into the bare wall, or a
 smoothed Rankine-Hugoniot jump)? With M = 50 the neutrals first make a gas-dynamic
@@ -54,10 +55,14 @@ the domain. The ramp expands, and its rarefaction runs back into the upstream at
 (:func:`rarefaction_front`); ``setup`` rejects (ValueError) a domain too short for it to
 stay ``PRECURSOR_L * L`` ahead of the shock midpoint until ``t_end``.
 
-Particles: equal-mass neutrals at the equal-mass points of ``D(z)``; ions with equal
-fluxes ``phi`` at the equal-flux points of ``b(z)`` (so ``n_ion`` sets the ion resolution
-independently of the neutrals), masses from the ionisation law at the local neutral
-density.
+Particles: equal-mass neutrals at the equal-mass points of ``D(z)``; ions at the equal
+shares of ``int b^q dz`` (``q = ION_SPACING_EXPONENT``), each carrying the flux of its
+spacing, ``phi = B dz``, with its mass from the ionisation law at the local neutral density
+(eq. 5 then adjusts the masses). ``q = 1`` (equal fluxes, the steady state's own ion
+distribution) leaves the precursor foot, where b ~ 1, resolved by the fewest ions; the
+ion drift there is then ~10% off the steady one at t = 0, and the start-up transient it
+launches is frozen into the cold neutrals. ``q = 1/2`` halves the foot's ion spacing for
+the same number of ions.
 """
 
 from __future__ import annotations
@@ -74,10 +79,9 @@ PRECURSOR_L = 8.0
 #: The rarefaction's head spreads ahead of its fast-wave front by this many diffusion
 #: lengths sqrt(eta_AD t), eta_AD = v_A L upstream (the ions decouple on scales < L).
 _DIFFUSION_LENGTHS = 3.0
-#: Ion spacing ~ b^-q: q = 1 gives equal fluxes (the ions compress with the field); 0.5
-#: resolves the precursor foot (b ~ 1) twice as finely for the same number of ions while
-#: keeping them >= 1.5 neutral spacings apart in the shock and coarse (cheap: the explicit
-#: drift's time step scales as the ion spacing squared) in the downstream.
+#: Initial ion spacing ~ b^-q (q = 1: equal fluxes). 0.5 resolves the precursor foot
+#: (b ~ 1) about twice as finely as equal fluxes for the same number of ions, and keeps
+#: the ions >= 1.5 neutral spacings apart in the shock at the start.
 ION_SPACING_EXPONENT = 0.5
 #: Step of the Runge-Kutta integration of the steady profile, in units of L.
 _RK_STEP = 0.005
