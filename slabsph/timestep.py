@@ -41,7 +41,8 @@ def ion_timestep(criteria: str, courant: float, ions, gamma_ad: float) -> float:
     v_an = np.abs(ions.B) / np.sqrt(ions.rho_n)
     signal = np.min(h / np.maximum(ions.c + v_an + np.abs(ions.v), _TINY))
     eta_ad = ions.B**2 / (gamma_ad * ions.rho_i * ions.rho_n)
-    diffusion = np.min(h * h / np.maximum(eta_ad, _TINY))
+    # the drift is a sum over ions: its stability is set by the ion smoothing length
+    diffusion = np.min(ions.h * ions.h / np.maximum(eta_ad, _TINY))
     return courant * float(min(signal, diffusion))
 
 

@@ -32,8 +32,8 @@ downstream ``D = D2``; the lab velocity from the constant shock-frame mass flux,
 ``v = u_sh - v_s / D``; the field from the momentum integral ``b(D)``. The run then
 tests that the two-fluid SPH holds this structure, moves it at ``u_sh`` and keeps the
 downstream state (the verification test compares it with an independent integration of
-the ODE, ``tests/helpers/analytic.py``, after many ion diffusion times and about one
-neutral flow time through the shock). The test is decisive: with a 25% error in the
+the ODE, ``tests/helpers/analytic.py``, after about one flow time of the gas through
+the shock, 30 ``L/v_s``, or six ion-neutral coupling times ``L/v_A``). The test is decisive: with a 25% error in the
 drag coefficient, within 30 ``L/v_s`` the downstream density falls 9% short, the
 profile is 5-10% (L1) off the reference and the structure is 10% unsteady.
 
@@ -58,9 +58,9 @@ stay ``PRECURSOR_L * L`` ahead of the shock midpoint until ``t_end``.
 Particles: equal-mass neutrals at the equal-mass points of ``D(z)``; ions at the equal
 shares of ``int b^q dz`` (``q = ION_SPACING_EXPONENT``), each carrying the flux of its
 spacing, ``phi = B dz``, with its mass from the ionisation law at the local neutral density
-(eq. 5 then adjusts the masses). ``q = 1`` (equal fluxes, the steady state's own ion
+(the two-fluid step then sets them by eq. 5). ``q = 1`` (equal fluxes, the steady state's own ion
 distribution) leaves the precursor foot, where b ~ 1, resolved by the fewest ions; the
-ion drift there is then ~10% off the steady one at t = 0, and the start-up transient it
+ion drift there is then 10-15% off the steady one at t = 0, and the start-up transient it
 launches is frozen into the cold neutrals. ``q = 1/2`` halves the foot's ion spacing for
 the same number of ions.
 """
@@ -81,7 +81,7 @@ PRECURSOR_L = 8.0
 _DIFFUSION_LENGTHS = 3.0
 #: Initial ion spacing ~ b^-q (q = 1: equal fluxes). 0.5 resolves the precursor foot
 #: (b ~ 1) about twice as finely as equal fluxes for the same number of ions, and keeps
-#: the ions >= 1.5 neutral spacings apart in the shock at the start.
+#: the ions >= 2 neutral spacings apart in the shock at the start (n_ion = n_neutral / 4).
 ION_SPACING_EXPONENT = 0.5
 #: Step of the Runge-Kutta integration of the steady profile, in units of L.
 _RK_STEP = 0.005
