@@ -109,7 +109,7 @@ class Boundary:
         return GhostLayout(src, sign, shift, nl, nl + n, width)
 
 
-def _band_size(depth, h, band: float) -> int:
+def band_size(depth, h, band: float) -> int:
     """Particles (counted from the surface, ``depth`` increasing) whose rates need replacing.
 
     A particle is in the band if it lies within ``band * h`` of the surface (the paper's
@@ -130,12 +130,12 @@ def boundary_bands(z, h, band: float, n_fit: int):
     """Index ranges of the two surface bands of a free slab and their fit particles.
 
     Returns ``((lower_band, lower_fit), (upper_band, upper_fit))`` as index arrays into the
-    z-sorted particles: the band (see :func:`_band_size`) and the next ``n_fit`` particles
+    z-sorted particles: the band (see :func:`band_size`) and the next ``n_fit`` particles
     inwards, whose rates are complete SPH sums.
     """
     n = z.shape[0]
-    n_lo = _band_size(z - z[0], h, band)
-    n_hi = _band_size((z[-1] - z)[::-1], h[::-1], band)
+    n_lo = band_size(z - z[0], h, band)
+    n_hi = band_size((z[-1] - z)[::-1], h[::-1], band)
     if n_lo + n_hi + 2 * n_fit > n:
         raise ValueError(f"too few particles ({n}) for boundary bands of {n_lo} + {n_hi} particles "
                          f"and {n_fit} fit particles on each side")

@@ -19,6 +19,7 @@ import numpy as np
 
 from . import __version__, units
 from .config import Config, load_config
+from .thermal_map import DATASET_NAMES
 
 # --------------------------------------------------------------------------------------
 # the output field table
@@ -295,7 +296,6 @@ def write_snapshot(path, cfg: Config, t: float, step: int, dt: float, neutrals, 
         for f in NEUTRAL_OUTPUT:
             _write_field(grp, f, np.asarray(arrays[f.attr]))
         for crit, flags in (ti_flags or {}).items():
-            from .thermal_map import DATASET_NAMES
             _write_field(grp, OutputField(DATASET_NAMES[crit], crit, _NONE, TI_FLAG_DESCRIPTIONS[crit]),
                          np.asarray(flags, dtype=np.int8))
         grp["InternalEnergy"] = h5py.SoftLink("/PartType0/InternalEnergies")
@@ -368,7 +368,6 @@ def _read_group(grp, table) -> dict:
     for f in table:
         data = grp[f.name][...]
         out[f.attr] = data[:, 0].copy() if f.vector else data
-    from .thermal_map import DATASET_NAMES
     for crit, name in DATASET_NAMES.items():
         if name in grp:
             out["ti_" + crit] = grp[name][...]

@@ -28,7 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..boundary import _band_size, extrapolate_linear
+from ..boundary import band_size, extrapolate_linear
 from ..errors import SmoothingLengthError
 from ..kernels import SUPPORT
 from ..neighbours import number_density_h, pair_ranges
@@ -133,8 +133,8 @@ class TwoFluid:
             ions.bared[:] = bared
             band |= bared
         if bnd.kind == "extrapolate":
-            n_lo = _band_size(ions.z - ions.z[0], ions.h, bnd.band)
-            n_hi = _band_size((ions.z[-1] - ions.z)[::-1], ions.h[::-1], bnd.band)
+            n_lo = band_size(ions.z - ions.z[0], ions.h, bnd.band)
+            n_hi = band_size((ions.z[-1] - ions.z)[::-1], ions.h[::-1], bnd.band)
             band[:n_lo] = True
             band[ni - n_hi:] = True
 
