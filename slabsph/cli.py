@@ -57,25 +57,53 @@ def main():
               help="Output directory (overrides [output] dir).")
 @click.option("--set", "overrides", multiple=True, metavar="SECTION.KEY=VALUE",
               help="Override a config key (repeatable), e.g. --set run.t_end=0.1")
+@click.option("--restart", "restart", type=click.Path(dir_okay=False, path_type=Path),
+              help="Continue from this snapshot or checkpoint (bitwise like an uninterrupted run).")
+@click.option("--resume", "resume_dir", type=click.Path(file_okay=False, path_type=Path),
+              help="Continue from the latest complete snapshot or checkpoint in this directory.")
+@click.option("--dry-run", is_flag=True, help="Validate the config and initial conditions, "
+              "report sizes and estimates, write nothing.")
 @click.option("--quiet", "-q", is_flag=True, help="No progress lines, no summary.")
-def run(config, outdir, overrides, quiet):
-    """Run the simulation described by CONFIG (a TOML file)."""
+def run(config, outdir, overrides, restart, resume_dir, dry_run, quiet):
+    """Run the simulation described by CONFIG (a TOML file).
+
+    SIGINT, SIGTERM or a file named 'stop' in the output directory write checkpoint.h5
+    and end the run cleanly; continue it with --resume OUTPUT_DIR.
+    """
+    import signal
+
     from .config import ConfigError, load_config
     from .errors import SimulationError
-    from .output import SnapshotError, toml_value
+    from .output import SnapshotError, latest_restart_file, toml_value
     from .simulation import OutputDirectoryError, Simulation, _prepare_outdir
 
     overrides = list(overrides)
+    if restart is not None and resume_dir is not None:
+        _user_error("--restart and --resume exclude each other")
+    if resume_dir is not None and outdir is None:
+        outdir = resume_dir
     if outdir is not None:
         overrides.append("output.dir=" + toml_value(str(outdir)))
     try:
         cfg = load_config(config, overrides)
-        sim = Simulation(cfg)
+        if resume_dir is not None:
+            restart = latest_restart_file(resume_dir)
+        if restart is not None:
+            sim = Simulation.from_snapshot(restart, cfg)
+        else:
+            sim = Simulation(cfg)
+        if dry_run:
+            _report_dry_run(sim, cfg)
+            return
         _prepare_outdir(Path(cfg.output.dir))  # a user error must come before any other output
         if not quiet:
-            click.echo(f"slabsph {__version__}: {cfg.run.problem}, {cfg.particles.n_neutral} neutrals, "
-                       f"t_end = {cfg.run.t_end:g} [t], output in {cfg.output.dir}", err=True)
-        summary = sim.run(progress=None if quiet else _ProgressPrinter())
+            start = f", restarting from {restart} at t = {sim.clock.t:.6g}" if restart else ""
+            click.echo(f"slabsph {__version__}: {cfg.run.problem}, {cfg.particles.n_neutral} neutrals"
+                       f"{f' + {cfg.particles.n_ion} ions' if cfg.particles.n_ion else ''}, "
+                       f"t_end = {cfg.run.t_end:g} [t], output in {cfg.output.dir}{start}", err=True)
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, lambda signum, frame: sim.request_stop(signal.Signals(signum).name))
+        summary = sim.run(progress=None if quiet else _ProgressPrinter(), resume=restart is not None)
     except (ConfigError, OutputDirectoryError, SnapshotError) as exc:
         _user_error(str(exc))
     except ValueError as exc:  # bad initial conditions from consistent-looking input
@@ -83,11 +111,66 @@ def run(config, outdir, overrides, quiet):
     except SimulationError as exc:
         click.echo(f"slabsph: run stopped: {exc}", err=True)
         sys.exit(1)
+    except OSError as exc:
+        click.echo(f"slabsph: run stopped: cannot write output ({exc.strerror or exc}); "
+                   f"earlier outputs are intact", err=True)
+        sys.exit(1)
+    if summary["stopped"]:
+        click.echo(f"slabsph: {summary['stopped']}: checkpoint written at t = {summary['t']:.6g}; "
+                   f"continue with: slabsph run {config} --resume {summary['outdir']}", err=True)
+        return
     if not quiet:
         rate = summary["steps"] / max(summary["wall_s"], 1e-9)
         click.echo(f"done: t = {summary['t']:.6g} [t] in {summary['steps']} steps, "
                    f"{summary['wall_s']:.2f} s ({rate:.0f} steps/s); "
                    f"{len(summary['snapshots'])} snapshots in {summary['outdir']}", err=True)
+
+
+def _report_dry_run(sim, cfg) -> None:
+    """What a run would do: sizes, memory, first time step, an estimate of the run time."""
+    import time as _time
+
+    n = sim.neutrals.n + (sim.ions.n if sim.ions is not None else 0)
+    nbytes = sum(getattr(sim.neutrals, f).nbytes for f in sim.neutrals.fields)
+    if sim.ions is not None:
+        nbytes += sum(getattr(sim.ions, f).nbytes for f in sim.ions.fields)
+    n_ion = sim.ions.n if sim.ions is not None else 0
+    t0 = _time.perf_counter()
+    sim.evaluate(sim.neutrals)       # one rate evaluation, the cost of a step
+    per_step = _time.perf_counter() - t0
+    steps = (cfg.run.t_end - sim.clock.t) / sim.clock.dt if sim.clock.dt > 0 else float("inf")
+    click.echo(f"dry run of {cfg.source}: problem {cfg.run.problem}; {sim.neutrals.n} neutrals, "
+               f"{n_ion} ions; particle arrays {nbytes / 2**20:.1f} MiB "
+               f"({nbytes / max(n, 1):.0f} B per particle); first time step {sim.clock.dt:.4g} [t]; "
+               f"about {steps:.3g} steps to t_end = {cfg.run.t_end:g} at that step, "
+               f"{steps * per_step:.3g} s at {per_step * 1e3:.2f} ms per step; nothing written.")
+
+
+@main.command()
+@click.argument("snapshot", type=click.Path(dir_okay=False, path_type=Path))
+def info(snapshot):
+    """Print a snapshot's metadata: code version, git revision, time, step, particles, parameters."""
+    import h5py
+
+    from .output import SnapshotError, read_snapshot
+
+    try:
+        snap = read_snapshot(snapshot)
+        with h5py.File(snapshot, "r") as fh:
+            code = dict(fh["Code"].attrs) if "Code" in fh else {}
+    except SnapshotError as exc:
+        _user_error(str(exc))
+    n_ion = len(snap.ions["z"]) if snap.ions is not None else 0
+    click.echo(f"{snapshot}")
+    click.echo(f"  code         {code.get('Code', '?')} {code.get('Code Version', '?')} "
+               f"(git {code.get('Git Revision', '?')})")
+    click.echo(f"  time         {snap.time:.10g} [t]   step {snap.step}   dt {snap.dt:.6g} [t]")
+    click.echo(f"  particles    {len(snap.neutrals['z'])} neutrals, {n_ion} ions")
+    click.echo(f"  problem      {snap.config.run.problem}")
+    click.echo("  parameters")
+    for sec, body in snap.config.to_dict().items():
+        for key, val in body.items():
+            click.echo(f"    {sec}.{key} = {val!r}")
 
 
 @main.command()

@@ -109,8 +109,9 @@ SCHEMA: dict[str, dict[str, Param]] = {
         "criteria": _p("physical", "str",
                        "'physical' (signal speed, acceleration) or 'paper' (eq. 33)",
                        choices=("physical", "paper")),
-        "courant": _p(0.3, "float", "Courant number C_cour of eq. 33", min=0.0, max=1.0,
-                      min_exclusive=True),
+        "courant": _p(0.3, "float", "Courant number C_cour of eq. 33 (above 1 the schemes are "
+                      "unstable; allowed up to 100 to exercise the numerical guards)", min=0.0,
+                      max=100.0, min_exclusive=True),
         "dt_max": _p(math.inf, "float", "upper bound of the time step", "[t]", min=0.0,
                      min_exclusive=True),
     },

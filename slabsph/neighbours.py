@@ -1,7 +1,9 @@
 """Neighbour search on z-sorted particles (the 1D "cell list" is the sorted order itself).
 
 Every pair loop of slabsph runs over contiguous index ranges of a sorted array, found
-here once per sweep with binary searches: O(N log N) worst case, no tree, no lists.
+here once per sweep with searches that gallop from the previous target's result (binary
+searches where that does not help): O(N log N) worst case, about O(N) for sorted targets,
+no tree, no lists.
 
 * :func:`pair_ranges` -- for target particles (z_t, h_t) and sorted sources (z_s, h_s), the
   range of sources with ``|z_t - z_s| < 2 max(h_t, h_s)`` (gather *and* scatter), so
@@ -19,17 +21,79 @@ from numba import njit, prange
 from .kernels import SUPPORT, dwdh_m4, w_m4
 
 
-@njit(cache=True)
+#: Targets per parallel chunk of :func:`pair_ranges` (each chunk walks its targets in order).
+_CHUNK = 512
+#: Largest galloping step of :func:`_search_from` before it bisects the rest of the array.
+_GALLOP_MAX = 16
+
+
+@njit(cache=True, inline="always")
+def _search_from(a, x, k, right):
+    """``np.searchsorted(a, x, side="right" if right else "left")`` for sorted ``a``, found by
+    galloping outward from the guess ``k`` (steps 1, 2, 4, .. ``_GALLOP_MAX``) and bisecting
+    the bracket: O(log |result - k|) near the guess, a plain binary search beyond it.
+
+    The answer is the first index with ``a[j] > x`` (right) or ``a[j] >= x`` (left), or
+    ``len(a)``; any guess gives the same answer, a good one only makes it cheap.
+    """
+    n = a.shape[0]
+    if k < 0:
+        k = 0
+    elif k > n:
+        k = n
+    if k == n or (a[k] > x if right else a[k] >= x):
+        # answer <= k (index n counts as "predicate holds"): gallop left until it fails
+        hi = k
+        step = 1
+        lo = k - 1
+        while lo >= 0 and (a[lo] > x if right else a[lo] >= x):
+            hi = lo
+            if step == _GALLOP_MAX:
+                lo = -1           # far from the guess: bisect all of [0, hi]
+                break
+            step *= 2
+            lo = hi - step
+        lo = lo + 1 if lo >= 0 else 0
+    else:
+        # answer > k: gallop right until the predicate holds
+        lo = k + 1
+        step = 1
+        probe = k + 1
+        while probe < n and not (a[probe] > x if right else a[probe] >= x):
+            lo = probe + 1
+            if step == _GALLOP_MAX:
+                probe = n         # far from the guess: bisect all of [lo, n]
+                break
+            step *= 2
+            probe = k + step
+        hi = probe if probe < n else n
+    while lo < hi:
+        mid = (lo + hi) >> 1
+        if a[mid] > x if right else a[mid] >= x:
+            hi = mid
+        else:
+            lo = mid + 1
+    return lo
+
+
+@njit(cache=True, parallel=True)
 def pair_ranges(zt, ht, zs, hs, lo, hi):
     """Ranges ``[lo_t, hi_t)`` of sorted sources with ``|z_t - z_s| < 2 max(h_t, h_s)``.
 
-    Gather part: binary searches for ``z_t -+ 2 h_t``. Scatter part: the running maximum
+    Gather part: searches for ``z_t -+ 2 h_t``. Scatter part: the running maximum
     of ``z_s + 2 h_s`` and the running minimum (from the right) of ``z_s - 2 h_s`` are
-    both non-decreasing, so binary searches in them give the first and last source whose
+    both non-decreasing, so searches in them give the first and last source whose
     own support reaches ``z_t``. Sources inside the range but outside both supports carry
     zero kernel weight and are skipped by the pair loops. Targets need not be sorted.
+
+    The four searches return exactly what ``np.searchsorted`` would. Targets are handled
+    in chunks of ``_CHUNK`` in parallel; within a chunk each target's searches start from
+    the previous target's results (galloping, cheap when the targets are sorted), and are
+    full binary searches at a chunk's first target and wherever ``z_t`` decreases or jumps
+    ahead by more than ``2 h_t`` (unsorted targets: independent searches overlap better).
     """
     ns = zs.shape[0]
+    nt = zt.shape[0]
     right_reach = np.empty(ns)
     left_reach = np.empty(ns)
     run = -np.inf
@@ -40,13 +104,30 @@ def pair_ranges(zt, ht, zs, hs, lo, hi):
     for j in range(ns - 1, -1, -1):
         run = min(run, zs[j] - SUPPORT * hs[j])
         left_reach[j] = run
-    for t in range(zt.shape[0]):
-        g_lo = np.searchsorted(zs, zt[t] - SUPPORT * ht[t], side="right")
-        g_hi = np.searchsorted(zs, zt[t] + SUPPORT * ht[t], side="left")
-        s_lo = np.searchsorted(right_reach, zt[t], side="right")
-        s_hi = np.searchsorted(left_reach, zt[t], side="left")
-        lo[t] = min(g_lo, s_lo)
-        hi[t] = max(g_hi, s_hi)
+    n_chunks = (nt + _CHUNK - 1) // _CHUNK
+    for c in prange(n_chunks):
+        t0 = c * _CHUNK
+        t1 = min(t0 + _CHUNK, nt)
+        g_lo = 0
+        g_hi = 0
+        s_lo = 0
+        s_hi = 0
+        for t in range(t0, t1):
+            z = zt[t]
+            a = z - SUPPORT * ht[t]
+            b = z + SUPPORT * ht[t]
+            if t == t0 or not (0.0 <= z - zt[t - 1] <= SUPPORT * ht[t]):
+                g_lo = np.searchsorted(zs, a, side="right")
+                g_hi = np.searchsorted(zs, b, side="left")
+                s_lo = np.searchsorted(right_reach, z, side="right")
+                s_hi = np.searchsorted(left_reach, z, side="left")
+            else:
+                g_lo = _search_from(zs, a, g_lo, True)
+                g_hi = _search_from(zs, b, g_hi, False)
+                s_lo = _search_from(right_reach, z, s_lo, True)
+                s_hi = _search_from(left_reach, z, s_hi, False)
+            lo[t] = min(g_lo, s_lo)
+            hi[t] = max(g_hi, s_hi)
 
 
 @njit(cache=True, parallel=True)

@@ -397,6 +397,26 @@ def write_ti_map(path, tmap, t_unit_yr: float, l_unit_au: float) -> Path:
     return path
 
 
+def latest_restart_file(outdir) -> Path:
+    """The newest complete snapshot or checkpoint in ``outdir`` (by step), for ``--resume``."""
+    outdir = Path(outdir)
+    best, best_step = None, -1
+    for path in sorted(outdir.glob("*.h5")):
+        if path.name == "ti_map.h5":
+            continue
+        try:
+            with h5py.File(path, "r") as fh:
+                step = int(fh["Header"].attrs["Step"][0])
+                complete = "PartType0" in fh and "Parameters" in fh
+        except (OSError, KeyError, IndexError):
+            continue
+        if complete and step > best_step:
+            best, best_step = path, step
+    if best is None:
+        raise SnapshotError(f"{outdir}: no complete snapshot or checkpoint to resume from")
+    return best
+
+
 def is_ti_map(path) -> bool:
     try:
         with h5py.File(path, "r") as fh:
@@ -422,14 +442,30 @@ def read_ti_map(path) -> dict:
 class EvWriter:
     """Append-only time series in Phantom's ``.ev`` layout (one header line of labels)."""
 
-    def __init__(self, path, columns):
+    def __init__(self, path, columns, resume_step: int | None = None):
+        """A new file, or with ``resume_step`` the existing one cut back to the rows of steps
+        up to ``resume_step`` (a restart continues it without duplicated rows)."""
         self.path = Path(path)
         self.columns = tuple(columns)
         if len(self.columns) > 99:
             raise ValueError("the .ev layout numbers columns with two digits")
-        self._fh = open(self.path, "w")
         labels = "]   [".join(f"{k + 1:02d}{name:>12}" for k, name in enumerate(self.columns))
-        self._fh.write(f"# [{labels}]\n")
+        header = f"# [{labels}]\n"
+        if resume_step is not None and self.path.exists():
+            step_col = self.columns.index("step")
+            kept = [header]
+            with open(self.path) as fh:
+                for line in fh:
+                    if line.startswith("#"):
+                        continue
+                    parts = line.split()
+                    if len(parts) == len(self.columns) and float(parts[step_col]) <= resume_step:
+                        kept.append(line)
+            _atomic_write_bytes(self.path, "".join(kept).encode())
+            self._fh = open(self.path, "a")
+        else:
+            self._fh = open(self.path, "w")
+            self._fh.write(header)
         self._fh.flush()
 
     def write(self, row: dict) -> None:

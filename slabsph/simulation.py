@@ -10,6 +10,7 @@ This is the path both the CLI and the Python API take::
 
 from __future__ import annotations
 
+import os
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -102,6 +103,7 @@ class Simulation:
                 self.evaluate(self.neutrals)
                 self.clock.dt = self.timestep()
         self._have_history = self.clock.step > 0
+        self._stop_reason = None
 
     def _set_external_pressure(self, surface_pressure: float) -> None:
         """P_ext of the 'pressure' boundary: configured, or the initial surface value."""
@@ -187,10 +189,13 @@ class Simulation:
             ions.z += dt * ions.v
             if eq14:
                 ions.B += dt * ions.dBdt
-        if frozen:
-            self.evaluate(self.neutrals)
-        else:
-            self._advance(self.neutrals, dt, self.evaluate, not self.eos.isothermal)
+        try:
+            if frozen:
+                self.evaluate(self.neutrals)
+            else:
+                self._advance(self.neutrals, dt, self.evaluate, not self.eos.isothermal)
+        except SimulationError as exc:
+            raise SimulationError(f"{exc} (in step {self.clock.step + 1}, from t = {self.clock.t:.6g})") from None
         if ions is not None and self.cfg.run.integrator == "leapfrog":
             ions.z += 0.5 * dt * (ions.v - ions.v_start)
             if eq14:
@@ -213,11 +218,55 @@ class Simulation:
                                  boundary=self.boundary, p_ext=self.p_ext, ions=self.ions)
 
     # -- the run loop -----------------------------------------------------------------
+    def request_stop(self, reason: str = "stop requested") -> None:
+        """Ask the run loop to write a checkpoint and return after the current step
+        (signal handlers call this)."""
+        self._stop_reason = reason
+
+    def check_state(self) -> None:
+        """Guarded numerics: a non-finite or non-physical value stops the run (SimulationError)
+        naming the quantity, the particle, its position and the step."""
+        ps = self.neutrals
+        checks = [("position", ps.z, False), ("velocity", ps.v, False), ("density", ps.rho, True),
+                  ("smoothing length", ps.h, True), ("acceleration", ps.acc, False)]
+        if not self.eos.isothermal:
+            checks += [("internal energy", ps.u, True), ("du/dt", ps.dudt, False)]
+        for name, arr, positive in checks:
+            bad = ~np.isfinite(arr) | ((arr <= 0.0) if positive else False)
+            if np.any(bad):
+                i = int(np.argmax(bad))
+                raise SimulationError(
+                    f"{name} of neutral id {int(ps.ids[i])} is {arr[i]!r} at z = {ps.z[i]:.6g} "
+                    f"(step {self.clock.step}, t = {self.clock.t:.6g}); try a smaller "
+                    f"[timestep] courant or a higher resolution")
+        if self.ions is not None:
+            for name, arr in (("ion position", self.ions.z), ("ion field", self.ions.B),
+                              ("ion drift", self.ions.v_d)):
+                bad = ~np.isfinite(arr)
+                if np.any(bad):
+                    i = int(np.argmax(bad))
+                    raise SimulationError(f"{name} of ion id {int(self.ions.ids[i])} is {arr[i]!r} "
+                                          f"(step {self.clock.step}, t = {self.clock.t:.6g})")
+
+    def write_checkpoint(self, outdir) -> Path:
+        """``checkpoint.h5`` (atomically; the previous one is kept as ``checkpoint_prev.h5``)."""
+        outdir = Path(outdir)
+        path = outdir / "checkpoint.h5"
+        if path.exists():
+            os.replace(path, outdir / "checkpoint_prev.h5")
+        return output.write_snapshot(path, self.cfg, self.clock.t, self.clock.step, self.clock.dt,
+                                     self.neutrals, self.eos, ions=self.ions,
+                                     ti_flags=self.instability_flags(),
+                                     extra_header=self._header_extras(-1))
+
     def run(self, outdir: str | Path | None = None, write: bool = True,
-            progress: Callable[[Progress], None] | None = None) -> dict:
+            progress: Callable[[Progress], None] | None = None, resume: bool = False) -> dict:
         """Advance to ``t_end`` writing snapshots at the output times and the ``.ev`` series.
 
-        Returns a summary dict (steps, wall time, outputs written).
+        ``resume``: this simulation was restored from a snapshot or checkpoint of a run in
+        ``outdir``; its ``.ev`` file is continued, not restarted. A stop request (signal,
+        or a file named ``stop`` in ``outdir``) writes ``checkpoint.h5`` and returns.
+        Returns a summary dict (steps, wall time, outputs written, stopped).
         """
         cfg = self.cfg
         t_end = cfg.run.t_end
@@ -228,13 +277,16 @@ class Simulation:
         if write:
             _prepare_outdir(outdir)
             output.write_resolved_config(cfg, outdir)
-            ev = output.EvWriter(outdir / "timeseries.ev", EV_COLUMNS)
+            ev = output.EvWriter(outdir / "timeseries.ev", EV_COLUMNS,
+                                 resume_step=self.clock.step if resume else None)
         tmap = self._new_ti_map() if write else None
+        stop_file = outdir / "stop"
+        stopped = None
         next_out = _first_pending_output(times, self.clock.t)
         wall0 = time.perf_counter()
         steps0 = self.clock.step
         try:
-            if ev is not None:
+            if ev is not None and not resume:
                 ev.write(self.diagnostics())
             while True:
                 while next_out < len(times) and self.clock.t >= times[next_out] * (1 - _TIME_EPS) - _TIME_EPS:
@@ -263,6 +315,15 @@ class Simulation:
                     ev.write(self.diagnostics())
                 if tmap is not None and self.clock.step % cfg.thermal_map.map_every == 0:
                     tmap.add(self.clock.t, self.neutrals.z, self.instability_flags())
+                self.check_state()
+                if write and stop_file.exists():
+                    stop_file.unlink()
+                    self.request_stop(f"stop file {stop_file}")
+                if self._stop_reason is not None and write:
+                    ev.flush()
+                    written.append(self.write_checkpoint(outdir))
+                    stopped = self._stop_reason
+                    break
                 if progress is not None:
                     progress(Progress(self.clock.t, t_end, self.clock.step, dt,
                                       time.perf_counter() - wall0))
@@ -273,7 +334,7 @@ class Simulation:
                 output.write_ti_map(outdir / "ti_map.h5", tmap, units.time_yr(1.0), units.length_au(1.0))
         wall = time.perf_counter() - wall0
         return {"steps": self.clock.step - steps0, "wall_s": wall, "t": self.clock.t,
-                "snapshots": [str(p) for p in written], "outdir": str(outdir)}
+                "snapshots": [str(p) for p in written], "outdir": str(outdir), "stopped": stopped}
 
     def instability_flags(self) -> dict:
         """Thermal-instability flags of the neutrals for the configured criteria (SPEC 6)."""
@@ -295,15 +356,20 @@ class Simulation:
         return SpaceTimeMap(self.cfg.thermal_map.criteria,
                             np.linspace(lo, hi, self.cfg.thermal_map.map_bins + 1))
 
+    def _header_extras(self, index: int) -> dict:
+        """Header state a restart needs beyond the particle arrays."""
+        return {"OutputIndex": index,
+                "ExternalPressure": np.array([self.p_ext]),
+                "EnergyRadiated": np.array([self.clock.e_rad]),
+                "EnergyCosmicRays": np.array([self.clock.e_cr]),
+                "EnergyAmbipolar": np.array([self.clock.e_ad])}
+
     def _write_snapshot(self, outdir: Path, index: int) -> Path:
         path = output.snapshot_path(outdir, self.cfg.output.prefix, index)
         return output.write_snapshot(path, self.cfg, self.clock.t, self.clock.step, self.clock.dt,
                                      self.neutrals, self.eos, ions=self.ions,
-                                     ti_flags=self.instability_flags(), extra_header={"OutputIndex": index,
-                                                   "ExternalPressure": np.array([self.p_ext]),
-                                                   "EnergyRadiated": np.array([self.clock.e_rad]),
-                                                   "EnergyCosmicRays": np.array([self.clock.e_cr]),
-                                                   "EnergyAmbipolar": np.array([self.clock.e_ad])})
+                                     ti_flags=self.instability_flags(),
+                                     extra_header=self._header_extras(index))
 
 
 #: Below this many particles (all species) the automatic thread count is 1.

@@ -28,23 +28,34 @@ from ..kernels import SUPPORT, dwdh_m4, dwdr_m4, w_m4
 
 @njit(cache=True)
 def _density_sum(i, z, m, h):
-    """Sum rho_i = sum_j m_j W(|z_i - z_j|, h) and d(rho_i)/dh over the sorted array."""
-    zi = z[i]
+    """Sum rho_i = sum_j m_j W(|z_i - z_j|, h) and d(rho_i)/dh over the sorted array.
+
+    Walks outward from ``i`` (left neighbours first, then right) while ``|z_i - z_j| < 2h``;
+    array indices are cast to ``np.uintp`` (they are never negative), which spares Numba's
+    negative-index wraparound checks.
+    """
+    zi = z[np.uintp(i)]
     radius = SUPPORT * h
-    rho = m[i] * w_m4(0.0, h)
-    drho_dh = m[i] * dwdh_m4(0.0, h)
-    j = i - 1
-    while j >= 0 and zi - z[j] < radius:
-        r = zi - z[j]
-        rho += m[j] * w_m4(r, h)
-        drho_dh += m[j] * dwdh_m4(r, h)
+    rho = m[np.uintp(i)] * w_m4(0.0, h)
+    drho_dh = m[np.uintp(i)] * dwdh_m4(0.0, h)
+    j = i
+    while j > 0:
         j -= 1
+        ju = np.uintp(j)
+        r = zi - z[ju]
+        if not r < radius:
+            break
+        rho += m[ju] * w_m4(r, h)
+        drho_dh += m[ju] * dwdh_m4(r, h)
     j = i + 1
     n = z.shape[0]
-    while j < n and z[j] - zi < radius:
-        r = z[j] - zi
-        rho += m[j] * w_m4(r, h)
-        drho_dh += m[j] * dwdh_m4(r, h)
+    while j < n:
+        ju = np.uintp(j)
+        r = z[ju] - zi
+        if not r < radius:
+            break
+        rho += m[ju] * w_m4(r, h)
+        drho_dh += m[ju] * dwdh_m4(r, h)
         j += 1
     return rho, drho_dh
 
@@ -87,16 +98,27 @@ def density_h_kernel(z, m, v, h, first, last, eta, tol, max_iter,
         omega[i] = om
         n_iter[i] = it if converged else -1
         # velocity divergence with the same kernel (h_i)
+        # (indices cast to np.uintp, as in _density_sum)
         acc = 0.0
         zi = z[i]
+        vi = v[i]
         radius = SUPPORT * hi
-        j = i - 1
-        while j >= 0 and zi - z[j] < radius:
-            acc += m[j] * (v[i] - v[j]) * dwdr_m4(zi - z[j], hi)      # sign(z_ij) = +1
+        j = i
+        while j > 0:
             j -= 1
+            ju = np.uintp(j)
+            r = zi - z[ju]
+            if not r < radius:
+                break
+            acc += m[ju] * (vi - v[ju]) * dwdr_m4(r, hi)      # sign(z_ij) = +1
         j = i + 1
-        while j < z.shape[0] and z[j] - zi < radius:
-            acc -= m[j] * (v[i] - v[j]) * dwdr_m4(z[j] - zi, hi)      # sign(z_ij) = -1
+        n = z.shape[0]
+        while j < n:
+            ju = np.uintp(j)
+            r = z[ju] - zi
+            if not r < radius:
+                break
+            acc -= m[ju] * (vi - v[ju]) * dwdr_m4(r, hi)      # sign(z_ij) = -1
             j += 1
         divv[i] = -acc / (om * rho_s)
 
@@ -122,31 +144,37 @@ def force_kernel(z, v, m, h, rho, omega, p_force, p_gas, c, alpha, beta_over_alp
     for i in prange(first, last):
         zi = z[i]
         hi_ = h[i]
-        pi_term = p_force[i] / (omega[i] * rho[i] * rho[i])
-        pi_gas = p_gas[i] / (omega[i] * rho[i] * rho[i])
+        vi = v[i]
+        ci = c[i]
+        rhoi = rho[i]
+        alphai = alpha[i]
+        pi_term = p_force[i] / (omega[i] * rhoi * rhoi)
+        pi_gas = p_gas[i] / (omega[i] * rhoi * rhoi)
         a = 0.0
         du = 0.0
         mumax = 0.0
         for j in range(lo[i], hi[i]):
             if j == i:
                 continue
-            dz = zi - z[j]
+            ju = np.uintp(j)      # never negative: spares Numba's wraparound checks
+            dz = zi - z[ju]
             r = abs(dz)
-            hj = h[j]
+            hj = h[ju]
             if r >= SUPPORT * hi_ and r >= SUPPORT * hj:
                 continue
             s = 1.0 if dz > 0.0 else -1.0
             fi = dwdr_m4(r, hi_)
             fj = dwdr_m4(r, hj)
-            dv = v[i] - v[j]
-            pj_term = p_force[j] / (omega[j] * rho[j] * rho[j])
-            alpha_ij = 0.5 * (alpha[i] + alpha[j])
-            visc, mu = monaghan_pi(dz, dv, 0.5 * (hi_ + hj), 0.5 * (c[i] + c[j]),
-                                   0.5 * (rho[i] + rho[j]), alpha_ij,
+            dv = vi - v[ju]
+            rhoj = rho[ju]
+            pj_term = p_force[ju] / (omega[ju] * rhoj * rhoj)
+            alpha_ij = 0.5 * (alphai + alpha[ju])
+            visc, mu = monaghan_pi(dz, dv, 0.5 * (hi_ + hj), 0.5 * (ci + c[ju]),
+                                   0.5 * (rhoi + rhoj), alpha_ij,
                                    beta_over_alpha * alpha_ij, eps)
             fbar = 0.5 * (fi + fj)
-            a -= m[j] * (pi_term * fi + pj_term * fj + visc * fbar) * s
-            du += m[j] * dv * s * (pi_gas * fi + 0.5 * visc * fbar)
+            a -= m[ju] * (pi_term * fi + pj_term * fj + visc * fbar) * s
+            du += m[ju] * dv * s * (pi_gas * fi + 0.5 * visc * fbar)
             if mu > mumax:
                 mumax = mu
         acc[i] = a

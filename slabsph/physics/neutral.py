@@ -110,7 +110,13 @@ class NeutralHydro:
         ps.sort_by_position()
         width = 1.25 * SUPPORT * float(max(np.max(ps.h), np.max(ps.h_x)))
         prm = self.params
+        h_now = ps.h
         for _attempt in range(8):
+            if self.boundary.has_ghosts and width >= self.boundary.length:
+                i = int(np.argmax(h_now))
+                raise SmoothingLengthError(
+                    f"smoothing length of neutral id {int(ps.ids[i])} at z = {ps.z[i]:.6g} grew to "
+                    f"{h_now[i]:.4g}, beyond the domain length {self.boundary.length:.4g}")
             lay = self.boundary.ghosts(ps.z, width)
             z = lay.extend_position(ps.z)
             v = lay.extend_velocity(ps.v)
@@ -123,7 +129,8 @@ class NeutralHydro:
             hydro.density_h_kernel(z, m, v, h, lay.first, lay.last, prm.eta, prm.h_tol,
                                    prm.h_max_iter, rho, omega, divv, n_iter)
             real = slice(lay.first, lay.last)
-            if SUPPORT * np.max(h[real]) < width:
+            h_now = h[real]
+            if SUPPORT * np.max(h_now) < width:
                 break
             width = 1.25 * SUPPORT * float(np.max(h[real]))
         else:  # pragma: no cover - pathological

@@ -1,0 +1,102 @@
+"""Restarts, checkpoints on SIGTERM and the stop file, numerical guards, info and dry runs (issue 7)."""
+
+import signal
+import subprocess
+import sys
+import time
+
+import h5py
+import numpy as np
+import pytest
+
+from tests.helpers.runs import CONFIGS, REPO
+
+SOD = str(CONFIGS / "sod.toml")
+#: A Sod run long enough (a few seconds) to be interrupted.
+LONG = ["--set", "particles.n_neutral=1800"]
+
+
+def _cli(*args, **kw):
+    return subprocess.run([sys.executable, "-m", "slabsph.cli", *args], cwd=REPO,
+                          capture_output=True, text=True, **kw)
+
+
+def _identical(a, b):
+    """Every particle dataset and the step of two snapshot files agree bitwise."""
+    with h5py.File(a, "r") as fa, h5py.File(b, "r") as fb:
+        assert fa["Header"].attrs["Step"][0] == fb["Header"].attrs["Step"][0]
+        for grp in ("PartType0",):
+            for name in fa[grp]:
+                assert np.array_equal(fa[grp][name][...], fb[grp][name][...]), f"{grp}/{name} differs"
+
+
+@pytest.fixture(scope="module")
+def uninterrupted(tmp_path_factory):
+    out = tmp_path_factory.mktemp("full")
+    assert _cli("run", SOD, "-o", str(out), "-q", *LONG).returncode == 0
+    return out
+
+
+def test_restart_from_a_middle_output_is_bitwise(uninterrupted, tmp_path):
+    part = tmp_path / "part"
+    assert _cli("run", SOD, "-o", str(part), "-q", *LONG, "--set", "run.t_end=0.1",
+                "--set", "output.times=[0.0,0.1]").returncode == 0
+    proc = _cli("run", SOD, "-o", str(part), "-q", *LONG, "--restart", str(part / "snapshot_0001.h5"))
+    assert proc.returncode == 0, proc.stderr
+    _identical(uninterrupted / "snapshot_0002.h5", part / "snapshot_0002.h5")
+    assert (uninterrupted / "timeseries.ev").read_text() == (part / "timeseries.ev").read_text()
+
+
+@pytest.mark.parametrize("how", ["sigterm", "stop_file"])
+def test_interrupt_checkpoints_and_resume_completes_identically(uninterrupted, tmp_path, how):
+    out = tmp_path / how
+    proc = subprocess.Popen([sys.executable, "-m", "slabsph.cli", "run", SOD, "-o", str(out), *LONG],
+                            cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 60
+    while not (out / "snapshot_0000.h5").exists() and time.time() < deadline:
+        time.sleep(0.05)
+    time.sleep(0.3)
+    if how == "sigterm":
+        proc.send_signal(signal.SIGTERM)
+    else:
+        (out / "stop").write_text("")
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 0, err
+    assert "Traceback" not in err and "--resume" in err, err
+    assert (out / "checkpoint.h5").exists()
+    resumed = _cli("run", SOD, "-q", *LONG, "--resume", str(out))
+    assert resumed.returncode == 0, resumed.stderr
+    _identical(uninterrupted / "snapshot_0002.h5", out / "snapshot_0002.h5")
+
+
+def test_unstable_setting_stops_with_the_guard_message(tmp_path):
+    proc = _cli("run", SOD, "-o", str(tmp_path), "-q", "--set", "timestep.courant=50")
+    assert proc.returncode == 1
+    assert "Traceback" not in proc.stderr and "run stopped" in proc.stderr, proc.stderr
+    assert "neutral id" in proc.stderr and "step" in proc.stderr, proc.stderr
+    # no snapshot with NaNs: the final output was never reached
+    assert not (tmp_path / "snapshot_0002.h5").exists()
+    for snap in tmp_path.glob("snapshot_*.h5"):
+        with h5py.File(snap, "r") as fh:
+            assert np.all(np.isfinite(fh["PartType0/Densities"][...]))
+
+
+def test_info_and_dry_run(uninterrupted, tmp_path):
+    proc = _cli("info", str(uninterrupted / "snapshot_0002.h5"))
+    assert proc.returncode == 0
+    for word in ("slabsph", "git", "step", "450" if False else "1800 neutrals", "sod", "run.t_end"):
+        assert word in proc.stdout, f"'{word}' missing from info:\n{proc.stdout}"
+    dry = _cli("run", SOD, "-o", str(tmp_path / "never"), "--dry-run")
+    assert dry.returncode == 0 and "first time step" in dry.stdout, dry.stdout + dry.stderr
+    assert not (tmp_path / "never").exists(), "a dry run must write nothing"
+
+
+@pytest.mark.parametrize("command", ["info", "restart"])
+def test_bad_files_are_one_line_errors(tmp_path, command):
+    bad = tmp_path / "bad.h5"
+    bad.write_bytes(b"not an hdf5 file at all")
+    args = ["info", str(bad)] if command == "info" else ["run", SOD, "-o", str(tmp_path), "--restart", str(bad)]
+    proc = _cli(*args)
+    assert proc.returncode == 2, proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in proc.stderr and str(bad) in lines[0], proc.stderr
