@@ -49,6 +49,9 @@ class _ProgressPrinter:
 @click.version_option(__version__, prog_name="slabsph")
 def main():
     """Two-fluid SPH of ambipolar diffusion and thermal phases in a 1D molecular-cloud slab."""
+    import warnings
+
+    warnings.formatwarning = lambda message, *args, **kwargs: f"slabsph: warning: {message}\n"
 
 
 @main.command()

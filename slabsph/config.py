@@ -71,6 +71,12 @@ SCHEMA: dict[str, dict[str, Param]] = {
                     required=True),
         "ev_every": _p(1, "int", "write a line of the .ev time series every this many steps", min=1),
         "prefix": _p("snapshot", "str", "snapshot file name prefix (prefix_NNNN.h5)"),
+        "checkpoint_minutes": _p(0.0, "float", "write checkpoint.h5 every this many minutes of wall "
+                                 "time (0: only on a stop request)", "min", min=0.0),
+        "energy_drift_warn": _p(1e-2, "float", "warn once when the energy budget drifts by more than "
+                                "this fraction of its initial value (0: never)", min=0.0),
+        "energy_drift_stop": _p(0.0, "float", "stop the run when the energy budget drifts by more "
+                                "than this fraction (0: never)", min=0.0),
     },
     "particles": {
         "n_neutral": _p(None, "int", "number of neutral particles", min=2, required=True),

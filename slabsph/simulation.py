@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import os
 import time
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
@@ -248,6 +249,20 @@ class Simulation:
                     raise SimulationError(f"{name} of ion id {int(self.ions.ids[i])} is {arr[i]!r} "
                                           f"(step {self.clock.step}, t = {self.clock.t:.6g})")
 
+    def _check_budget(self, row: dict) -> None:
+        """Conservation guard: warn (once) or stop when the energy budget drifts too far."""
+        out = self.cfg.output
+        scale = abs(self._budget0) or 1.0
+        drift = abs(row["ebudget"] - self._budget0) / scale
+        if out.energy_drift_stop > 0 and drift > out.energy_drift_stop:
+            raise SimulationError(f"energy budget drifted by {drift:.3g} of its value at the start "
+                                  f"of this run ([output] energy_drift_stop = {out.energy_drift_stop})")
+        if out.energy_drift_warn > 0 and drift > out.energy_drift_warn and not self._warned:
+            self._warned = True
+            warnings.warn(f"energy budget drifted by {drift:.3g} at t = {self.clock.t:.6g} "
+                          f"([output] energy_drift_warn = {out.energy_drift_warn})", RuntimeWarning,
+                          stacklevel=2)
+
     def write_checkpoint(self, outdir) -> Path:
         """``checkpoint.h5`` (atomically; the previous one is kept as ``checkpoint_prev.h5``)."""
         outdir = Path(outdir)
@@ -284,7 +299,10 @@ class Simulation:
         stopped = None
         next_out = _first_pending_output(times, self.clock.t)
         wall0 = time.perf_counter()
+        last_checkpoint = wall0
         steps0 = self.clock.step
+        self._budget0 = self.diagnostics()["ebudget"]
+        self._warned = False
         try:
             if ev is not None and not resume:
                 ev.write(self.diagnostics())
@@ -312,7 +330,14 @@ class Simulation:
                 if hits_target:
                     self.clock.t = target  # land exactly on the output time
                 if ev is not None and (self.clock.step % cfg.output.ev_every == 0):
-                    ev.write(self.diagnostics())
+                    row = self.diagnostics()
+                    ev.write(row)
+                    ev.flush()   # a kill loses at most the line being written
+                    self._check_budget(row)
+                if write and cfg.output.checkpoint_minutes > 0 and \
+                        time.perf_counter() - last_checkpoint > 60.0 * cfg.output.checkpoint_minutes:
+                    self.write_checkpoint(outdir)
+                    last_checkpoint = time.perf_counter()
                 if tmap is not None and self.clock.step % cfg.thermal_map.map_every == 0:
                     tmap.add(self.clock.t, self.neutrals.z, self.instability_flags())
                 self.check_state()

@@ -100,3 +100,61 @@ def test_bad_files_are_one_line_errors(tmp_path, command):
     assert proc.returncode == 2, proc.stderr
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and "Traceback" not in proc.stderr and str(bad) in lines[0], proc.stderr
+
+
+#: The kill test's run: outputs every 0.02 [t], a few seconds long.
+KILLED = ["--set", "particles.n_neutral=3600", "--set",
+          "output.times=[0.0,0.02,0.04,0.06,0.08,0.1,0.12,0.14,0.16,0.18,0.2]"]
+
+
+def test_sigkill_at_random_moments_leaves_complete_files_and_resume_finishes(tmp_path):
+    """20 SIGKILLs at random moments; every snapshot is complete or absent; --resume finishes
+    with outputs identical to the uninterrupted run."""
+    import slabsph
+
+    reference = tmp_path / "reference"
+    assert _cli("run", SOD, "-o", str(reference), "-q", *KILLED).returncode == 0
+    out = tmp_path / "killed"
+    rng = np.random.default_rng(2026)
+    kills = 0
+    for _ in range(20):
+        resumable = any(out.glob("snapshot_*.h5"))
+        args = ["--resume", str(out)] if resumable else ["-o", str(out)]
+        proc = subprocess.Popen([sys.executable, "-m", "slabsph.cli", "run", SOD, "-q", *KILLED, *args],
+                                cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+        time.sleep(float(rng.uniform(0.3, 1.3)))
+        if proc.poll() is None:
+            proc.kill()
+            kills += 1
+        proc.wait()
+        for snap in out.glob("*.h5"):
+            if snap.name != "ti_map.h5":
+                slabsph.read_snapshot(snap)        # raises if incomplete or damaged
+    assert kills >= 15, f"only {kills} of 20 runs were still going when killed"
+    final = _cli("run", SOD, "-q", *KILLED, "--resume", str(out))
+    assert final.returncode == 0, final.stderr
+    for k in range(11):
+        _identical(reference / f"snapshot_{k:04d}.h5", out / f"snapshot_{k:04d}.h5")
+    assert (reference / "timeseries.ev").read_text() == (out / "timeseries.ev").read_text()
+
+
+def test_write_failure_mid_run_stops_cleanly_and_keeps_earlier_outputs(tmp_path):
+    """The output directory disappears mid-run (replaced by a file; tests run as root, so a
+    read-only directory would not stop writes): clear message, earlier outputs intact."""
+    import slabsph
+
+    out = tmp_path / "out"
+    proc = subprocess.Popen([sys.executable, "-m", "slabsph.cli", "run", SOD, "-q", "-o", str(out),
+                             *KILLED], cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 60
+    while not (out / "snapshot_0001.h5").exists() and time.time() < deadline:
+        time.sleep(0.02)
+    moved = tmp_path / "moved"
+    out.rename(moved)
+    out.write_text("now a file")
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 1, err
+    assert "cannot write output" in err and "Traceback" not in err, err
+    for snap in moved.glob("snapshot_*.h5"):
+        slabsph.read_snapshot(snap)
+    assert (moved / "snapshot_0000.h5").exists()
