@@ -249,6 +249,24 @@ class Simulation:
                     raise SimulationError(f"{name} of ion id {int(self.ions.ids[i])} is {arr[i]!r} "
                                           f"(step {self.clock.step}, t = {self.clock.t:.6g})")
 
+    #: Above this many particles no per-step copy of the state is kept for diagnostics.
+    DIAGNOSTIC_COPY_LIMIT = 200_000
+
+    def _copy_state(self):
+        """The state before a step (small runs only), for the diagnostic snapshot."""
+        n = self.neutrals.n + (self.ions.n if self.ions is not None else 0)
+        if n > self.DIAGNOSTIC_COPY_LIMIT:
+            return None
+        return (self.neutrals.copy(), self.ions.copy() if self.ions is not None else None,
+                Clock(**vars(self.clock)))
+
+    def _write_diagnostic(self, outdir, state) -> Path:
+        neutrals, ions, clock = state
+        path = Path(outdir) / "diagnostic_last_good.h5"
+        output.write_snapshot(path, self.cfg, clock.t, clock.step, clock.dt, neutrals, self.eos,
+                              ions=ions, extra_header=self._header_extras(-2))
+        return path
+
     def _check_budget(self, row: dict) -> None:
         """Conservation guard: warn (once) or stop when the energy budget drifts too far."""
         out = self.cfg.output
@@ -295,6 +313,14 @@ class Simulation:
             ev = output.EvWriter(outdir / "timeseries.ev", EV_COLUMNS,
                                  resume_step=self.clock.step if resume else None)
         tmap = self._new_ti_map() if write else None
+        if tmap is not None and resume and (outdir / "ti_map.h5").exists():
+            try:
+                previous = output.read_ti_map(outdir / "ti_map.h5")
+            except output.SnapshotError:
+                previous = None        # a damaged map is started afresh
+            at_output = any(abs(t - self.clock.t) <= _TIME_EPS * max(1.0, abs(t)) for t in times)
+            tmap = SpaceTimeMap.continued(tmap.criteria, tmap.z_edges, previous, self.clock.t,
+                                          keep_last=not at_output)
         stop_file = outdir / "stop"
         stopped = None
         next_out = _first_pending_output(times, self.clock.t)
@@ -326,7 +352,16 @@ class Simulation:
                     dt = target - self.clock.t
                 elif self.clock.t + 2 * dt > target:
                     dt = 0.5 * (target - self.clock.t)  # avoid a sliver step before the output
-                self.step(dt)
+                last_good = self._copy_state() if write else None
+                try:
+                    self.step(dt)
+                    self.check_state()
+                except SimulationError as exc:
+                    if last_good is None:
+                        raise
+                    path = self._write_diagnostic(outdir, last_good)
+                    raise SimulationError(f"{exc}; the last good state (step {last_good[2].step}) "
+                                          f"is in {path}") from None
                 if hits_target:
                     self.clock.t = target  # land exactly on the output time
                 if ev is not None and (self.clock.step % cfg.output.ev_every == 0):
@@ -340,7 +375,6 @@ class Simulation:
                     last_checkpoint = time.perf_counter()
                 if tmap is not None and self.clock.step % cfg.thermal_map.map_every == 0:
                     tmap.add(self.clock.t, self.neutrals.z, self.instability_flags())
-                self.check_state()
                 if write and stop_file.exists():
                     stop_file.unlink()
                     self.request_stop(f"stop file {stop_file}")

@@ -89,3 +89,19 @@ class SpaceTimeMap:
 
     def arrays(self) -> dict:
         return {c: np.array(self.rows[c]) for c in self.criteria}
+
+    @classmethod
+    def continued(cls, criteria, z_edges, previous: dict, t_until: float,
+                  keep_last: bool) -> "SpaceTimeMap":
+        """A map that keeps the rows of ``previous`` (a read ``ti_map.h5``) before ``t_until``,
+        and the row at ``t_until`` too if ``keep_last`` (the resumed run will not redo it)."""
+        tmap = cls(criteria, z_edges)
+        if previous is None or not np.array_equal(previous["z_edges"], tmap.z_edges):
+            return tmap
+        for k, t in enumerate(previous["times"]):
+            if (t < t_until or (keep_last and t == t_until)) and \
+                    all(c in previous["fractions"] for c in tmap.criteria):
+                tmap.times.append(float(t))
+                for c in tmap.criteria:
+                    tmap.rows[c].append(previous["fractions"][c][k])
+        return tmap

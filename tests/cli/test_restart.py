@@ -158,3 +158,38 @@ def test_write_failure_mid_run_stops_cleanly_and_keeps_earlier_outputs(tmp_path)
     for snap in moved.glob("snapshot_*.h5"):
         slabsph.read_snapshot(snap)
     assert (moved / "snapshot_0000.h5").exists()
+
+
+def test_guard_writes_the_last_good_state(tmp_path):
+    import slabsph
+
+    proc = _cli("run", SOD, "-o", str(tmp_path), "-q", "--set", "timestep.courant=50")
+    assert proc.returncode == 1 and "last good state" in proc.stderr, proc.stderr
+    snap = slabsph.read_snapshot(tmp_path / "diagnostic_last_good.h5")
+    assert np.all(np.isfinite(snap.neutrals["rho"])) and np.all(snap.neutrals["rho"] > 0)
+
+
+def test_two_fluid_seed_restart_is_bitwise(tmp_path):
+    """The seed config at low resolution: restart from the middle output, identical at the end
+    (both species, the energy budget and the thermal-instability map)."""
+    low = ["--set", "particles.n_neutral=100", "--set", "particles.n_ion=100",
+           "--set", "run.t_end=1.0", "--set", "output.times=[0.0,0.5,1.0]"]
+    seed = str(CONFIGS / "seed_paper.toml")
+    full, part = tmp_path / "full", tmp_path / "part"
+    assert _cli("run", seed, "-o", str(full), "-q", *low).returncode == 0
+    assert _cli("run", seed, "-o", str(part), "-q", *low[:-2], "--set", "output.times=[0.0,0.5]",
+                "--set", "run.t_end=0.5").returncode == 0
+    proc = _cli("run", seed, "-o", str(part), "-q", *low, "--restart", str(part / "snapshot_0001.h5"))
+    assert proc.returncode == 0, proc.stderr
+    with h5py.File(full / "snapshot_0002.h5", "r") as fa, h5py.File(part / "snapshot_0002.h5", "r") as fb:
+        for grp in ("PartType0", "PartType1"):
+            for name in fa[grp]:
+                assert np.array_equal(fa[grp][name][...], fb[grp][name][...]), f"{grp}/{name} differs"
+        for key in ("EnergyRadiated", "EnergyCosmicRays", "EnergyAmbipolar", "Step"):
+            assert fa["Header"].attrs[key][0] == fb["Header"].attrs[key][0], key
+    assert (full / "timeseries.ev").read_text() == (part / "timeseries.ev").read_text()
+    with h5py.File(full / "ti_map.h5", "r") as fa, h5py.File(part / "ti_map.h5", "r") as fb:
+        assert np.array_equal(fa["Times"][...], fb["Times"][...])
+        for c in fa["UnstableFraction"]:
+            assert np.array_equal(fa["UnstableFraction"][c][...], fb["UnstableFraction"][c][...],
+                                  equal_nan=True), c
