@@ -105,6 +105,7 @@ class Simulation:
                 self.clock.dt = self.timestep()
         self._have_history = self.clock.step > 0
         self._stop_reason = None
+        self._powers = None
 
     def _set_external_pressure(self, surface_pressure: float) -> None:
         """P_ext of the 'pressure' boundary: configured, or the initial surface value."""
@@ -178,7 +179,8 @@ class Simulation:
         dt = self.clock.dt if dt is None else dt
         if not np.isfinite(dt) or dt <= 0.0:
             raise SimulationError(f"invalid time step {dt!r} at t = {self.clock.t}")
-        p_before = self._source_powers()
+        # the powers at the end of the previous step are those at the start of this one
+        p_before = self._powers if self._powers is not None else self._source_powers()
         frozen = self.cfg.particles.freeze_neutrals
         ions = self.ions
         eq14 = self.cfg.ambipolar.induction == "eq14"
@@ -204,7 +206,7 @@ class Simulation:
         self.hydro.update_alpha(self.neutrals, dt, self._have_history)
         self._have_history = True
         # cumulative source energies, with the weights the integrator gives the rates
-        p_after = self._source_powers()
+        p_after = self._powers = self._source_powers()
         w_old, w_new = (0.5, 0.5) if self.cfg.run.integrator == "leapfrog" else (1.0, 0.0)
         self.clock.e_rad += dt * (w_old * p_before[0] + w_new * p_after[0])
         self.clock.e_cr += dt * (w_old * p_before[1] + w_new * p_after[1])

@@ -84,7 +84,7 @@ def test_unstable_setting_stops_with_the_guard_message(tmp_path):
 def test_info_and_dry_run(uninterrupted, tmp_path):
     proc = _cli("info", str(uninterrupted / "snapshot_0002.h5"))
     assert proc.returncode == 0
-    for word in ("slabsph", "git", "step", "450" if False else "1800 neutrals", "sod", "run.t_end"):
+    for word in ("slabsph", "git", "step", "1800 neutrals", "sod", "run.t_end"):
         assert word in proc.stdout, f"'{word}' missing from info:\n{proc.stdout}"
     dry = _cli("run", SOD, "-o", str(tmp_path / "never"), "--dry-run")
     assert dry.returncode == 0 and "first time step" in dry.stdout, dry.stdout + dry.stderr
