@@ -3,13 +3,14 @@
 Both time one summation-density sweep with the smoothing-length (Newton) iteration on a
 periodic unit box: N equal-mass particles on a lattice with 1% uniform random jitter,
 eta = 1.2, initial guesses ``h = eta dz`` (so each particle needs ~3 Newton steps, like
-a time step whose h has moved a little). The sweep also computes the grad-h factor and
-div v, as :func:`slabsph.physics.hydro.density_h_kernel` does.
+a time step whose h has moved a little; Halley's iteration needs 3 walks). The sweep also
+computes the grad-h factor and div v, as :func:`slabsph.physics.hydro.density_h_kernel`
+does, in the same walks.
 
 ``pairs`` is the number of interacting neighbour pairs of one sweep at the converged h,
 ``sum_i #{j != i : |z_i - z_j| < 2 h_i}`` (4 per particle here); ``pairs_per_s`` divides
-it by the wall time of the whole sweep (which evaluates each pair ~5 times: Newton
-sums, the final sum and the div v sum). ``kernel_sums_per_particle`` says how many.
+it by the wall time of the whole sweep (which evaluates each pair once per walk).
+``kernel_sums_per_particle`` says how many walks.
 """
 
 from __future__ import annotations
@@ -40,27 +41,32 @@ class _NumbaSweep:
 
         self.kernel = density_h_kernel
         self.ps = ps
-        n = ps.n_ext
-        self.h = ps.h0.copy()
+        n = ps.last - ps.first          # outputs are indexed by real particle
+        self.h = ps.h0[ps.first:ps.last].copy()
         self.rho = np.empty(n)
         self.omega = np.empty(n)
         self.divv = np.empty(n)
         self.n_iter = np.zeros(n, dtype=np.int64)
 
     def reset(self):
-        self.h[:] = self.ps.h0
+        self.h[:] = self.ps.h0[self.ps.first:self.ps.last]
 
     def __call__(self):
         ps = self.ps
-        self.kernel(ps.z, ps.m, ps.v, self.h, ps.first, ps.last, ETA, H_TOL, H_MAX_ITER,
-                    self.rho, self.omega, self.divv, self.n_iter)
+        self.kernel(ps.z, ps.m, ps.v, ps.first, ps.last, ETA, H_TOL, H_MAX_ITER,
+                    self.h, self.rho, self.omega, self.divv, self.n_iter)
+
+    def h_ext(self):
+        """The converged h on the extended array (ghost slots keep the guesses), for counting pairs."""
+        h = self.ps.h0.copy()
+        h[self.ps.first:self.ps.last] = self.h
+        return h
 
     def check(self):
         ps = self.ps
-        real = slice(ps.first, ps.last)
-        if np.any(self.n_iter[real] < 0):
+        if np.any(self.n_iter < 0):
             raise RuntimeError("density_h_kernel: the h iteration did not converge")
-        if 2.0 * np.max(self.h[real]) >= ps.width:
+        if 2.0 * np.max(self.h) >= ps.width:
             raise RuntimeError("converged h outgrew the ghost layer of the fixture")
 
 
@@ -95,14 +101,13 @@ def run_density(settings: Settings) -> list[dict]:
                 numba.set_num_threads(threads)
                 samples = time_samples(sweep, settings, setup=sweep.reset)
                 sweep.check()
-                real = slice(ps.first, ps.last)
-                pairs = count_gather_pairs(ps.z, sweep.h, ps.first, ps.last)
-                it = float(np.mean(sweep.n_iter[real]))
+                pairs = count_gather_pairs(ps.z, sweep.h_ext(), ps.first, ps.last)
+                it = float(np.mean(sweep.n_iter))
                 s = summarise(samples)
                 rec = record("density", n, threads, s.pop("wall_s"), 1, pairs=pairs,
                              variant="density_h_kernel", newton_iterations_mean=it,
-                             kernel_sums_per_particle=it + 2.0, pairs_per_particle=pairs / n,
-                             rho_mean_minus_1=float(np.mean(sweep.rho[real]) - 1.0), **s)
+                             kernel_sums_per_particle=it, pairs_per_particle=pairs / n,
+                             rho_mean_minus_1=float(np.mean(sweep.rho) - 1.0), **s)
                 out.append(rec)
                 log(_line(rec))
             except Exception as exc:  # noqa: BLE001
@@ -166,8 +171,8 @@ def load_c_library(lib: Path):
     fn = dll.density_h_sweep
     dp = ctypes.POINTER(ctypes.c_double)
     lp = ctypes.POINTER(ctypes.c_int64)
-    fn.argtypes = [dp, dp, dp, dp, ctypes.c_int64, ctypes.c_int64, ctypes.c_int64,
-                   ctypes.c_double, ctypes.c_double, ctypes.c_int64, dp, dp, dp, lp]
+    fn.argtypes = [dp, dp, dp, ctypes.c_int64, ctypes.c_int64, ctypes.c_int64,
+                   ctypes.c_double, ctypes.c_double, ctypes.c_int64, dp, dp, dp, dp, lp]
     fn.restype = ctypes.c_int64
     return fn
 
@@ -176,8 +181,8 @@ class _CSweep:
     def __init__(self, fn, ps):
         self.fn = fn
         self.ps = ps
-        n = ps.n_ext
-        self.h = ps.h0.copy()
+        n = ps.last - ps.first
+        self.h = ps.h0[ps.first:ps.last].copy()
         self.rho = np.zeros(n)
         self.omega = np.zeros(n)
         self.divv = np.zeros(n)
@@ -185,12 +190,12 @@ class _CSweep:
         dp = ctypes.POINTER(ctypes.c_double)
         lp = ctypes.POINTER(ctypes.c_int64)
         self.args = (ps.z.ctypes.data_as(dp), ps.m.ctypes.data_as(dp), ps.v.ctypes.data_as(dp),
-                     self.h.ctypes.data_as(dp), ps.n_ext, ps.first, ps.last, ETA, H_TOL, H_MAX_ITER,
+                     ps.n_ext, ps.first, ps.last, ETA, H_TOL, H_MAX_ITER, self.h.ctypes.data_as(dp),
                      self.rho.ctypes.data_as(dp), self.omega.ctypes.data_as(dp),
                      self.divv.ctypes.data_as(dp), self.n_iter.ctypes.data_as(lp))
 
     def reset(self):
-        self.h[:] = self.ps.h0
+        self.h[:] = self.ps.h0[self.ps.first:self.ps.last]
 
     def __call__(self):
         self.fn(*self.args)
@@ -241,18 +246,17 @@ def run_c_reference(settings: Settings) -> list[dict]:
             timings[threads] = summarise(ns)
         numba.set_num_threads(max(settings.threads))
         nsweep.check()
-        real = slice(ps.first, ps.last)
-        if np.any(csweep.n_iter[real] < 0):
+        if np.any(csweep.n_iter < 0):
             raise RuntimeError("C sweep: h iteration did not converge")
         diffs = {
-            "rho": _rel(csweep.rho[real], nsweep.rho[real]),
-            "h": _rel(csweep.h[real], nsweep.h[real]),
-            "omega": _rel(csweep.omega[real], nsweep.omega[real]),
-            "divv": _rel(csweep.divv[real], nsweep.divv[real],
-                         scale=np.full(ps.n, np.max(np.abs(nsweep.divv[real])))),
+            "rho": _rel(csweep.rho, nsweep.rho),
+            "h": _rel(csweep.h, nsweep.h),
+            "omega": _rel(csweep.omega, nsweep.omega),
+            "divv": _rel(csweep.divv, nsweep.divv,
+                         scale=np.full(ps.n, np.max(np.abs(nsweep.divv)))),
         }
-        iters_equal = bool(np.array_equal(csweep.n_iter[real], nsweep.n_iter[real]))
-        pairs = count_gather_pairs(ps.z, csweep.h, ps.first, ps.last)
+        iters_equal = bool(np.array_equal(csweep.n_iter, nsweep.n_iter))
+        pairs = count_gather_pairs(ps.z, nsweep.h_ext(), ps.first, ps.last)
         s = summarise(c_samples)
         c_wall = s.pop("wall_s")
         nb1 = timings[1]["wall_s"]

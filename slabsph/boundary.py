@@ -11,10 +11,10 @@ next ``fit_particles`` inner particles, not from SPH sums over a truncated
 neighbourhood. ``pressure``: a free surface held by a constant external total
 pressure ``P_ext``, subtracted in the pressure terms (see :mod:`slabsph.physics.neutral`).
 
-The ghosts are described by three arrays over the *extended* particle list
-(left ghosts, the real particles, right ghosts, in increasing ``z``): the index of the
-real particle each slot copies, the sign applied to its position and velocity, and
-the shift added to its position.
+The ghosts make an *extended* particle list (left ghosts, the real particles, right
+ghosts, in increasing ``z``). As the real particles are sorted, a :class:`GhostLayout`
+is just the number of ghosts on each side and the kind of image; one Numba pass
+(:func:`extend_fields`) fills the extended copies of any number of fields.
 """
 
 from __future__ import annotations
@@ -22,34 +22,115 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit, prange
 
 from .kernels import SUPPORT
 
 
-@dataclass(frozen=True)
-class GhostLayout:
-    """Extended particle list: ``z_ext = sign * z[src] + shift``, ``v_ext = sign * v[src]``."""
+#: How :func:`extend_fields` copies a field into a ghost slot.
+SCALAR, VECTOR, POSITION = 0, 1, 2
 
-    src: np.ndarray      #: int64, index of the real particle copied into each slot
-    sign: np.ndarray     #: float64, +1 (image) or -1 (mirror)
-    shift: np.ndarray    #: float64, position offset
-    first: int           #: first real slot
-    last: int            #: one past the last real slot
-    width: float         #: ghost-layer width used
+
+@njit(cache=True, parallel=True)
+def extend_fields(reals, parity, n_left, n_right, mirror, zmin, zmax, outs):
+    """Fill the extended arrays ``outs[f]`` (left ghosts, real particles, right ghosts) from
+    the z-sorted real arrays ``reals[f]``, one pass over the slots for all fields.
+
+    Periodic images (``mirror`` false) copy the last ``n_left`` particles to the left
+    (``z - L``) and the first ``n_right`` to the right (``z + L``); mirrors reflect the
+    particles next to each wall in reverse order (``2 z_wall - z``, velocity reversed).
+    ``parity[f]``: :data:`SCALAR` copied, :data:`VECTOR` sign-flipped by a mirror,
+    :data:`POSITION` also shifted.
+    """
+    n = reals[0].shape[0]
+    length = zmax - zmin
+    n_fields = len(reals)
+    for k in prange(n_left + n + n_right):
+        sign = 1.0
+        shift = 0.0
+        if k < n_left:
+            if mirror:
+                src, sign, shift = n_left - 1 - k, -1.0, 2.0 * zmin
+            else:
+                src, shift = n - n_left + k, -length
+        elif k < n_left + n:
+            src = k - n_left
+        else:
+            r = k - n_left - n
+            if mirror:
+                src, sign, shift = n - 1 - r, -1.0, 2.0 * zmax
+            else:
+                src, shift = r, length
+        for f in range(n_fields):
+            x = reals[f][src]
+            if parity[f] == VECTOR:
+                x = sign * x
+            elif parity[f] == POSITION:
+                x = sign * x + shift
+            outs[f][k] = x
+
+
+class GhostLayout:
+    """Extended particle list: ``n_left`` ghosts, the ``n`` real particles, ``n_right`` ghosts.
+
+    Real particle ``i`` sits in slot ``first + i``; the ghost slots hold periodic images or
+    mirror images of the particles next to the walls (see :func:`extend_fields`).
+    """
+
+    __slots__ = ("n", "n_left", "n_right", "mirror", "zmin", "zmax", "width")
+
+    def __init__(self, n, n_left=0, n_right=0, mirror=False, zmin=0.0, zmax=0.0, width=0.0):
+        self.n, self.n_left, self.n_right = int(n), int(n_left), int(n_right)
+        self.mirror, self.zmin, self.zmax, self.width = bool(mirror), float(zmin), float(zmax), float(width)
+
+    @property
+    def first(self) -> int:
+        """First real slot."""
+        return self.n_left
+
+    @property
+    def last(self) -> int:
+        """One past the last real slot."""
+        return self.n_left + self.n
 
     @property
     def n_ext(self) -> int:
-        return self.src.shape[0]
+        return self.n_left + self.n + self.n_right
+
+    def fill(self, reals, parity, outs) -> None:
+        """Extend several fields at once into preallocated arrays (``outs[f][:n_ext]``)."""
+        extend_fields(tuple(reals), np.asarray(parity, dtype=np.int64), self.n_left, self.n_right,
+                      self.mirror, self.zmin, self.zmax, tuple(outs))
+
+    def _extend_one(self, real, parity) -> np.ndarray:
+        real = np.ascontiguousarray(real, dtype=np.float64)
+        if self.n_left == 0 and self.n_right == 0:
+            return real.copy()
+        out = np.empty(self.n_ext)
+        self.fill((real,), (parity,), (out,))
+        return out
 
     def extend(self, real: np.ndarray) -> np.ndarray:
         """Scalar field of the real particles copied to every slot (density, h, ...)."""
-        return real[self.src]
+        return self._extend_one(real, SCALAR)
 
     def extend_position(self, z: np.ndarray) -> np.ndarray:
-        return self.sign * z[self.src] + self.shift
+        return self._extend_one(z, POSITION)
 
     def extend_velocity(self, v: np.ndarray) -> np.ndarray:
-        return self.sign * v[self.src]
+        return self._extend_one(v, VECTOR)
+
+
+@njit(cache=True)
+def _wrap_periodic(z, zmin, zmax):
+    """Shift positions by whole periods into ``[zmin, zmax)`` (a loop with ``np.mod`` in it
+    measured 30x slower, even where nothing needs wrapping)."""
+    length = zmax - zmin
+    for i in range(z.shape[0]):
+        x = z[i]
+        if x < zmin or x >= zmax:
+            x -= length * np.floor((x - zmin) / length)
+            z[i] = min(max(x, zmin), zmax - length * 1e-16)   # round-off at the edges
 
 
 @dataclass(frozen=True)
@@ -79,34 +160,26 @@ class Boundary:
     def wrap(self, z: np.ndarray) -> None:
         """Bring periodic positions back into ``[zmin, zmax)`` in place."""
         if self.kind == "periodic":
-            np.subtract(z, self.zmin, out=z)
-            np.mod(z, self.length, out=z)
-            np.add(z, self.zmin, out=z)
+            _wrap_periodic(z, self.zmin, self.zmax)
 
     def ghosts(self, z_sorted: np.ndarray, width: float) -> GhostLayout:
         """Ghost layout for real particles sorted by ``z`` and a layer ``width``."""
         n = z_sorted.shape[0]
         if not self.has_ghosts:
-            return GhostLayout(np.arange(n, dtype=np.int64), np.ones(n), np.zeros(n), 0, n, 0.0)
+            return GhostLayout(n)
         if width >= self.length:
             raise ValueError(
                 f"ghost layer of width {width:.4g} exceeds the domain length {self.length:.4g}: "
                 "too few particles for the smoothing length")
-        lo_band = np.nonzero(z_sorted < self.zmin + width)[0]
-        hi_band = np.nonzero(z_sorted > self.zmax - width)[0]
+        n_lo = int(np.searchsorted(z_sorted, self.zmin + width, side="left"))
+        n_hi = n - int(np.searchsorted(z_sorted, self.zmax - width, side="right"))
         if self.kind == "periodic":
-            left_src, left_sign, left_shift = hi_band, 1.0, -self.length
-            right_src, right_sign, right_shift = lo_band, 1.0, self.length
+            n_left, n_right = n_hi, n_lo
         elif self.kind == "reflect":
-            left_src, left_sign, left_shift = lo_band[::-1], -1.0, 2.0 * self.zmin
-            right_src, right_sign, right_shift = hi_band[::-1], -1.0, 2.0 * self.zmax
+            n_left, n_right = n_lo, n_hi
         else:  # pragma: no cover - validated by the config
             raise ValueError(self.kind)
-        nl, nr = left_src.shape[0], right_src.shape[0]
-        src = np.concatenate([left_src, np.arange(n), right_src]).astype(np.int64)
-        sign = np.concatenate([np.full(nl, left_sign), np.ones(n), np.full(nr, right_sign)])
-        shift = np.concatenate([np.full(nl, left_shift), np.zeros(n), np.full(nr, right_shift)])
-        return GhostLayout(src, sign, shift, nl, nl + n, width)
+        return GhostLayout(n, n_left, n_right, self.kind == "reflect", self.zmin, self.zmax, width)
 
 
 def band_size(depth, h, band: float) -> int:

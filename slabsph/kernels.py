@@ -18,6 +18,42 @@ from numba import njit
 SUPPORT = 2.0
 #: 1D normalisation constant sigma of ``W = sigma / h * w(q)``.
 NORM_1D = 2.0 / 3.0
+#: LLVM fast-math flags of the hot pair loops: reassociation and contraction (FMA) only.
+#: No ``nnan``/``ninf``, so that NaN and infinity still propagate to the state checks.
+FASTMATH = {"reassoc", "contract", "nsz", "arcp"}
+
+
+@njit(cache=True, inline="always")
+def m4_shape(q):
+    """Unnormalised ``(w(q), dw/dq)`` for ``0 <= q < 2`` (the callers stop at ``q >= 2``):
+    ``W = NORM_1D w / h``, ``dW/dr = NORM_1D w' / h^2``, ``dW/dh = -NORM_1D (w + q w') / h^2``.
+    The pair loops evaluate the polynomial once per pair and apply the powers of ``1/h``
+    once per sum. (A branch-free form, ``(2-q)_+^3/4 - (1-q)_+^3``, measured slower.)"""
+    if q < 1.0:
+        return 1.0 - q * q * (1.5 - 0.75 * q), q * (2.25 * q - 3.0)
+    t = 2.0 - q
+    return 0.25 * t * t * t, -0.75 * t * t
+
+
+@njit(cache=True, inline="always")
+def m4_shape2(q):
+    """``(w, w', w'')`` of :func:`m4_shape` for ``0 <= q < 2`` (the h-solve's Halley step
+    needs ``d^2 W / dh^2 = NORM_1D (2 w + 4 q w' + q^2 w'') / h^3``)."""
+    if q < 1.0:
+        return 1.0 - q * q * (1.5 - 0.75 * q), q * (2.25 * q - 3.0), 4.5 * q - 3.0
+    t = 2.0 - q
+    return 0.25 * t * t * t, -0.75 * t * t, 1.5 * t
+
+
+@njit(cache=True, inline="always")
+def m4_dshape(q):
+    """Unnormalised ``dw/dq`` for any ``q >= 0`` (zero from ``q = 2``)."""
+    if q < 1.0:
+        return q * (2.25 * q - 3.0)
+    if q < 2.0:
+        t = 2.0 - q
+        return -0.75 * t * t
+    return 0.0
 
 
 @njit(cache=True, inline="always")

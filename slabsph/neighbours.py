@@ -76,6 +76,22 @@ def _search_from(a, x, k, right):
     return lo
 
 
+@njit(cache=True)
+def support_reach(z, h, right_reach, left_reach):
+    """Running maximum of ``z_j + 2 h_j`` from the left and minimum of ``z_j - 2 h_j`` from
+    the right over sorted particles: no particle left of ``j`` reaches past
+    ``right_reach[j]``, none right of ``j`` below ``left_reach[j]``."""
+    n = z.shape[0]
+    run = -np.inf
+    for j in range(n):
+        run = max(run, z[j] + SUPPORT * h[j])
+        right_reach[j] = run
+    run = np.inf
+    for j in range(n - 1, -1, -1):
+        run = min(run, z[j] - SUPPORT * h[j])
+        left_reach[j] = run
+
+
 @njit(cache=True, parallel=True)
 def pair_ranges(zt, ht, zs, hs, lo, hi):
     """Ranges ``[lo_t, hi_t)`` of sorted sources with ``|z_t - z_s| < 2 max(h_t, h_s)``.
@@ -96,14 +112,7 @@ def pair_ranges(zt, ht, zs, hs, lo, hi):
     nt = zt.shape[0]
     right_reach = np.empty(ns)
     left_reach = np.empty(ns)
-    run = -np.inf
-    for j in range(ns):
-        run = max(run, zs[j] + SUPPORT * hs[j])
-        right_reach[j] = run
-    run = np.inf
-    for j in range(ns - 1, -1, -1):
-        run = min(run, zs[j] - SUPPORT * hs[j])
-        left_reach[j] = run
+    support_reach(zs, hs, right_reach, left_reach)
     n_chunks = (nt + _CHUNK - 1) // _CHUNK
     for c in prange(n_chunks):
         t0 = c * _CHUNK

@@ -1,12 +1,15 @@
 /*
  * Plain-C reference of slabsph's density sweep (slabsph/physics/hydro.py: density_h_kernel).
  *
- * Same M4 cubic spline (1D normalisation 2/(3h), support 2h, kernels.py), same gather over
- * the z-sorted extended array (walk left and right from i while |z_i - z_j| < 2 h), same
- * Newton iteration of rho_i = sum_j m_j W(z_ij, h_i) with h_i = eta m_i / rho_i (step
- * limited to a factor of 2, stop when |dh| < tol h), same grad-h factor and div v. The
- * floating-point operations are written in the same order as the Numba code so that the
- * results agree to round-off (the benchmark checks 1e-12 relative).
+ * Same M4 cubic spline (1D normalisation 2/(3h), support 2h, slabsph/kernels.py), same
+ * gather over the z-sorted extended array (walk left and right from i while
+ * q = |z_i - z_j| / h < 2), same Halley iteration of rho_i = sum_j m_j W(z_ij, h_i) with
+ * h_i = eta m_i / rho_i (one walk per iteration gives rho, d rho/dh, d2 rho/dh2, the div v
+ * sum and its h-derivative; step limited to a factor of 2; stop at the first h whose
+ * correction is below tol h, take it and carry the sums to first order), same grad-h
+ * factor and div v. The floating-point
+ * operations are written in the same order as the Numba code so that the results agree
+ * to round-off (the benchmark checks 1e-12 relative).
  *
  * Serial on purpose: it is the single-core yardstick for the Numba kernel.
  * Build: cc -O3 -march=native -shared -fPIC density.c -o libdensity.so -lm
@@ -17,133 +20,124 @@
 #define SUPPORT 2.0
 #define NORM_1D (2.0 / 3.0)
 
-static inline double w_m4(double r, double h)
+/* Unnormalised w(q), w'(q), w''(q) for 0 <= q < 2 (kernels.py: m4_shape2). */
+static inline void m4_shape2(double q, double *w, double *dw, double *d2w)
 {
-    double q = r / h, w;
     if (q < 1.0) {
-        w = 1.0 - 1.5 * q * q + 0.75 * q * q * q;
-    } else if (q < 2.0) {
-        double t = 2.0 - q;
-        w = 0.25 * t * t * t;
+        *w = 1.0 - q * q * (1.5 - 0.75 * q);
+        *dw = q * (2.25 * q - 3.0);
+        *d2w = 4.5 * q - 3.0;
     } else {
-        return 0.0;
+        double t = 2.0 - q;
+        *w = 0.25 * t * t * t;
+        *dw = -0.75 * t * t;
+        *d2w = 1.5 * t;
     }
-    return NORM_1D / h * w;
 }
 
-static inline double dwdr_m4(double r, double h)
+/* The sums of one walk (hydro.py: _density_sums). */
+static inline void density_sums(int64_t i, const double *z, const double *m, const double *v,
+                                int64_t n, double hinv, double *s_w, double *s_h,
+                                double *s_hh, double *s_v, double *s_vh)
 {
-    double q = r / h, dw;
-    if (q < 1.0) {
-        dw = -3.0 * q + 2.25 * q * q;
-    } else if (q < 2.0) {
-        double t = 2.0 - q;
-        dw = -0.75 * t * t;
-    } else {
-        return 0.0;
+    double zi = z[i], vi = v[i];
+    double sw = m[i], sh = m[i], shh = 2.0 * m[i], sv = 0.0, svh = 0.0;
+    for (int64_t j = i - 1; j >= 0; --j) {
+        double q = (zi - z[j]) * hinv;
+        if (!(q < SUPPORT))
+            break;
+        double w, dw, d2w;
+        m4_shape2(q, &w, &dw, &d2w);
+        double mj = m[j];
+        sw += mj * w;
+        sh += mj * (w + q * dw);
+        shh += mj * (2.0 * w + q * (4.0 * dw + q * d2w));
+        double mv = mj * (vi - v[j]);
+        sv += mv * dw;
+        svh += mv * (2.0 * dw + q * d2w);
     }
-    return NORM_1D / (h * h) * dw;
-}
-
-static inline double dwdh_m4(double r, double h)
-{
-    double q = r / h, w, dw;
-    if (q < 1.0) {
-        w = 1.0 - 1.5 * q * q + 0.75 * q * q * q;
-        dw = -3.0 * q + 2.25 * q * q;
-    } else if (q < 2.0) {
-        double t = 2.0 - q;
-        w = 0.25 * t * t * t;
-        dw = -0.75 * t * t;
-    } else {
-        return 0.0;
+    for (int64_t j = i + 1; j < n; ++j) {
+        double q = (z[j] - zi) * hinv;
+        if (!(q < SUPPORT))
+            break;
+        double w, dw, d2w;
+        m4_shape2(q, &w, &dw, &d2w);
+        double mj = m[j];
+        sw += mj * w;
+        sh += mj * (w + q * dw);
+        shh += mj * (2.0 * w + q * (4.0 * dw + q * d2w));
+        double mv = mj * (vi - v[j]);
+        sv -= mv * dw;
+        svh -= mv * (2.0 * dw + q * d2w);
     }
-    return -NORM_1D / (h * h) * (w + q * dw);
-}
-
-/* rho_i and d rho_i / dh at smoothing length h (hydro.py: _density_sum). */
-static inline void density_sum(int64_t i, const double *z, const double *m, int64_t n, double h,
-                               double *rho_out, double *drho_out)
-{
-    double zi = z[i];
-    double radius = SUPPORT * h;
-    double rho = m[i] * w_m4(0.0, h);
-    double drho = m[i] * dwdh_m4(0.0, h);
-    int64_t j = i - 1;
-    while (j >= 0 && zi - z[j] < radius) {
-        double r = zi - z[j];
-        rho += m[j] * w_m4(r, h);
-        drho += m[j] * dwdh_m4(r, h);
-        j -= 1;
-    }
-    j = i + 1;
-    while (j < n && z[j] - zi < radius) {
-        double r = z[j] - zi;
-        rho += m[j] * w_m4(r, h);
-        drho += m[j] * dwdh_m4(r, h);
-        j += 1;
-    }
-    *rho_out = rho;
-    *drho_out = drho;
+    *s_w = sw;
+    *s_h = sh;
+    *s_hh = shh;
+    *s_v = sv;
+    *s_vh = svh;
 }
 
 /*
- * Arguments as density_h_kernel(z, m, v, h, first, last, eta, tol, max_iter, rho, omega,
- * divv, n_iter), plus n = length of the extended arrays. Returns the number of particles
- * whose iteration failed (n_iter = -1).
+ * Arguments as density_h_kernel(z, m, v, first, last, eta, tol, max_iter, h, rho, omega,
+ * divv, n_iter), plus n = length of the extended arrays z, m, v; the outputs (and h) are
+ * indexed by real particle, i - first. Returns the number of particles whose iteration
+ * failed (n_iter = -1).
  */
-int64_t density_h_sweep(const double *z, const double *m, const double *v, double *h,
-                        int64_t n, int64_t first, int64_t last, double eta, double tol,
-                        int64_t max_iter, double *rho, double *omega, double *divv,
-                        int64_t *n_iter)
+int64_t density_h_sweep(const double *z, const double *m, const double *v, int64_t n,
+                        int64_t first, int64_t last, double eta, double tol, int64_t max_iter,
+                        double *h, double *rho, double *omega, double *divv, int64_t *n_iter)
 {
     int64_t failures = 0;
     for (int64_t i = first; i < last; ++i) {
-        double hi = h[i];
-        double mi = m[i];
+        int64_t k = i - first;
+        double hi = h[k], mi = m[i];
         int64_t it = 0;
         int converged = 0;
-        double rho_s, drho_dh;
+        double rho_s = 0.0, drho_dh = 0.0, d2rho = 0.0, s_v = 0.0, s_vh = 0.0, step = 0.0;
+        double hinv = 1.0 / hi;
         while (it < max_iter) {
-            density_sum(i, z, m, n, hi, &rho_s, &drho_dh);
-            double f = rho_s - eta * mi / hi;
-            double fprime = drho_dh + eta * mi / (hi * hi);
-            double hnew = fprime > 0.0 ? hi - f / fprime
-                                       : 0.5 * hi * (1.0 + eta * mi / (hi * rho_s));
+            double s_w, s_h, s_hh;
+            hinv = 1.0 / hi;
+            density_sums(i, z, m, v, n, hinv, &s_w, &s_h, &s_hh, &s_v, &s_vh);
+            rho_s = NORM_1D * hinv * s_w;
+            drho_dh = -NORM_1D * hinv * hinv * s_h;
+            d2rho = NORM_1D * hinv * hinv * hinv * s_hh;
+            it += 1;
+            double target = eta * mi * hinv;
+            double f = rho_s - target;
+            double f1 = drho_dh + target * hinv;
+            double f2 = d2rho - 2.0 * target * hinv * hinv;
+            double denominator = 2.0 * f1 * f1 - f * f2;
+            double hnew;
+            if (f1 > 0.0 && denominator > 0.0)
+                hnew = hi - 2.0 * f * f1 / denominator;
+            else if (f1 > 0.0)
+                hnew = hi - f / f1;
+            else
+                hnew = 0.5 * hi * (1.0 + target / rho_s);
             if (hnew > 2.0 * hi)
                 hnew = 2.0 * hi;
             else if (hnew < 0.5 * hi)
                 hnew = 0.5 * hi;
-            it += 1;
-            if (fabs(hnew - hi) < tol * hi) {
-                hi = hnew;
+            step = hnew - hi;
+            if (fabs(step) < tol * hi) {
                 converged = 1;
                 break;
             }
             hi = hnew;
         }
-        density_sum(i, z, m, n, hi, &rho_s, &drho_dh);
-        h[i] = hi;
-        rho[i] = rho_s;
-        double om = 1.0 + hi / rho_s * drho_dh;
-        omega[i] = om;
-        n_iter[i] = converged ? it : -1;
-        failures += !converged;
-
-        double acc = 0.0;
-        double zi = z[i];
-        double radius = SUPPORT * hi;
-        int64_t j = i - 1;
-        while (j >= 0 && zi - z[j] < radius) {
-            acc += m[j] * (v[i] - v[j]) * dwdr_m4(zi - z[j], hi);
-            j -= 1;
+        if (!converged) {
+            failures += 1;
+            step = 0.0;
         }
-        j = i + 1;
-        while (j < n && z[j] - zi < radius) {
-            acc -= m[j] * (v[i] - v[j]) * dwdr_m4(z[j] - zi, hi);
-            j += 1;
-        }
-        divv[i] = -acc / (om * rho_s);
+        double rho_new = rho_s + drho_dh * step;
+        double om = 1.0 + (hi + step) / rho_new * (drho_dh + d2rho * step);
+        double s_div = NORM_1D * hinv * hinv * (s_v - hinv * s_vh * step);
+        h[k] = hi + step;
+        rho[k] = rho_new;
+        omega[k] = om;
+        n_iter[k] = converged ? it : -1;
+        divv[k] = -s_div / (om * rho_new);
     }
     return failures;
 }

@@ -1,8 +1,11 @@
 """Derivative evaluation of the neutral fluid: one place for the order of the sweeps.
 
 sort -> ghosts -> density and h (eq. 3) -> equation of state and magnetic pressure
--> interaction ranges -> pressure, viscosity and energy sums (eq. 12, SPEC section 3)
--> boundary-band extrapolation (free slab) -> slab gravity (eq. 17).
+-> pressure, viscosity and energy sums (eq. 12, SPEC section 3) -> boundary-band
+extrapolation (free slab) -> slab gravity (eq. 17).
+
+The extended (ghost-padded) copies live in work arrays that are reused from step to
+step, each filled for all its fields in one pass (:meth:`GhostLayout.fill`).
 
 In the ideal-MHD limit the field is frozen into the neutrals, ``B_i = (B/rho)_i rho_i``
 with ``(B/rho)_i`` constant, and pushes through the magnetic pressure ``B^2/(2 mu0)``
@@ -22,9 +25,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import SmoothingLengthError
-from ..boundary import boundary_bands, extrapolate_linear
+from ..boundary import POSITION, SCALAR, VECTOR, boundary_bands, extrapolate_linear
 from ..kernels import SUPPORT
-from ..neighbours import pair_ranges
+from ..neighbours import support_reach
 from . import gravity, hydro
 
 _SWITCH_CODES = {"constant": 0, "morris_monaghan": 1, "cullen_dehnen": 2}
@@ -70,6 +73,7 @@ class NeutralHydro:
         self.G = G
         self.cooling = cooling
         self.layout = None
+        self._work = {}
 
     def evaluate(self, ps, coupling=None) -> None:
         """Every rate of the neutrals at their current positions, velocities, energies.
@@ -105,80 +109,67 @@ class NeutralHydro:
             ps.dudt += ps.heat_ad
 
     # -- density -------------------------------------------------------------------
+    def _buffer(self, name: str, n: int, dtype=np.float64) -> np.ndarray:
+        """Work array ``name`` of length ``n``, reused between steps (grown by 25% as needed)."""
+        buf = self._work.get(name)
+        if buf is None or buf.shape[0] < n:
+            buf = self._work[name] = np.empty(int(1.25 * n) + 16, dtype=dtype)
+        return buf[:n]
+
     def density(self, ps) -> None:
         """Summation density and h of every particle, plus grad-h factor and div v."""
         ps.sort_by_position()
         width = 1.25 * SUPPORT * float(max(np.max(ps.h), np.max(ps.h_x)))
         prm = self.params
-        h_now = ps.h
         for _attempt in range(8):
             if self.boundary.has_ghosts and width >= self.boundary.length:
-                i = int(np.argmax(h_now))
+                i = int(np.argmax(ps.h))
                 raise SmoothingLengthError(
                     f"smoothing length of neutral id {int(ps.ids[i])} at z = {ps.z[i]:.6g} grew to "
-                    f"{h_now[i]:.4g}, beyond the domain length {self.boundary.length:.4g}")
+                    f"{ps.h[i]:.4g}, beyond the domain length {self.boundary.length:.4g}")
             lay = self.boundary.ghosts(ps.z, width)
-            z = lay.extend_position(ps.z)
-            v = lay.extend_velocity(ps.v)
-            m = lay.extend(ps.m)
-            h = lay.extend(ps.h)
-            rho = np.empty_like(z)
-            omega = np.empty_like(z)
-            divv = np.empty_like(z)
-            n_iter = np.zeros(z.shape[0], dtype=np.int64)
-            hydro.density_h_kernel(z, m, v, h, lay.first, lay.last, prm.eta, prm.h_tol,
-                                   prm.h_max_iter, rho, omega, divv, n_iter)
-            real = slice(lay.first, lay.last)
-            h_now = h[real]
-            if SUPPORT * np.max(h_now) < width:
+            n_ext = lay.n_ext
+            z, v, m = (self._buffer(name, n_ext) for name in ("z", "v", "m"))
+            lay.fill((ps.z, ps.v, ps.m), (POSITION, VECTOR, SCALAR), (z, v, m))
+            failed = hydro.density_h_kernel(z, m, v, lay.first, lay.last, prm.eta, prm.h_tol,
+                                            prm.h_max_iter, ps.h, ps.rho, ps.omega, ps.divv,
+                                            ps.h_iter)
+            h_max = float(np.max(ps.h))
+            if SUPPORT * h_max < width:
                 break
-            width = 1.25 * SUPPORT * float(np.max(h[real]))
+            width = 1.25 * SUPPORT * h_max
         else:  # pragma: no cover - pathological
             raise SmoothingLengthError("smoothing lengths keep outgrowing the ghost layer")
-        ps.h[:] = h[real]
-        ps.rho[:] = rho[real]
-        ps.omega[:] = omega[real]
-        ps.divv[:] = divv[real]
-        ps.h_iter[:] = n_iter[real]
-        if np.any(ps.h_iter < 0):
+        if failed:
             bad = int(np.argmin(ps.h_iter))
             raise SmoothingLengthError(
                 f"h-rho iteration did not converge for particle id {int(ps.ids[bad])} at "
                 f"z = {ps.z[bad]:.6g} within {prm.h_max_iter} iterations")
         self.layout = lay
-        self._ext = {"z": z, "v": v, "m": m}
         self.eos.pressure_and_sound_speed(ps.rho, ps.u, ps.p, ps.c)
         if self.ideal_mhd:
             np.multiply(ps.b_per_rho, ps.rho, out=ps.B)
         else:
             ps.B[:] = 0.0
 
-    def force_pressure(self, ps) -> np.ndarray:
-        """Total pressure of the momentum equation: ``p + B^2/(2 mu0) - P_ext``."""
-        return ps.p + 0.5 * ps.B**2 - self.p_ext
-
     # -- forces --------------------------------------------------------------------
     def forces(self, ps) -> None:
         """Pressure + viscous acceleration and du/dt (needs :meth:`density` first)."""
         lay = self.layout
         prm = self.params
-        z, v, m = self._ext["z"], self._ext["v"], self._ext["m"]
-        h = lay.extend(ps.h)
-        lo = np.empty(lay.n_ext, dtype=np.int64)
-        hi = np.empty(lay.n_ext, dtype=np.int64)
-        pair_ranges(z, h, z, h, lo, hi)
-        acc = np.zeros(lay.n_ext)
-        dudt = np.zeros(lay.n_ext)
-        mu_max = np.zeros(lay.n_ext)
-        hydro.force_kernel(z, v, m, h, lay.extend(ps.rho), lay.extend(ps.omega),
-                           lay.extend(self.force_pressure(ps)), lay.extend(ps.p),
-                           lay.extend(ps.c), lay.extend(ps.alpha),
-                           prm.beta_over_alpha, prm.eps, lo, hi, lay.first, lay.last,
-                           acc, dudt, mu_max)
-        real = slice(lay.first, lay.last)
-        ps.acc[:] = acc[real]
-        ps.dudt[:] = 0.0 if self.eos.isothermal else dudt[real]
-        ps.mu_max[:] = mu_max[real]
+        n, n_ext = ps.n, lay.n_ext
+        z, v, m = (self._buffer(name, n_ext) for name in ("z", "v", "m"))
+        terms = tuple(self._buffer(name, n) for name in ("p_force", "p_gas", "hinv"))
+        hydro.pressure_terms(ps.p, ps.B, ps.omega, ps.rho, ps.h, self.p_ext, *terms)
+        ext = tuple(self._buffer(name, n_ext) for name in
+                    ("h_ext", "hinv_ext", "rho_ext", "c_ext", "alpha_ext", "p_force_ext", "p_gas_ext"))
+        lay.fill((ps.h, terms[2], ps.rho, ps.c, ps.alpha, terms[0], terms[1]), (SCALAR,) * 7, ext)
+        right_reach, left_reach = self._buffer("right_reach", n_ext), self._buffer("left_reach", n_ext)
+        support_reach(z, ext[0], right_reach, left_reach)
+        hydro.force_kernel(z, v, m, *ext, right_reach, left_reach, prm.beta_over_alpha, prm.eps,
+                           lay.first, lay.last, ps.acc, ps.dudt, ps.mu_max)
+        if self.eos.isothermal:
+            ps.dudt[:] = 0.0
 
     def extrapolate_boundary_rates(self, ps) -> None:
         """The paper's boundary particles: linear extrapolation of the hydro rates (SPEC 4).

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 import slabsph
-from slabsph.physics.hydro import _density_sum
+from slabsph.physics.hydro import density_at
 
 #: With h equal to the spacing the M4 lattice sum is exact; only round-off remains.
 EXACT_TOL = 1e-10
@@ -44,6 +44,6 @@ def test_bias_at_fixed_h():
     dx = 1.0 / n
     z = (np.arange(-10, n + 10) + 0.5) * dx   # a lattice with periodic images on both sides
     m = np.full(z.shape, 2.0 * dx)
-    rho, _ = _density_sum(10 + n // 2, z, m, 1.2 * dx)
+    rho, _, _ = density_at(10 + n // 2, z, m, np.zeros_like(z), 1.2 * dx)
     bias = rho / 2.0 - 1.0
     assert abs(bias - 0.00180) < BIAS_TOL, f"fixed-h density bias {100 * bias:.4f}% vs 0.180% (SPEC)"
