@@ -182,7 +182,8 @@ class Boundary:
         return GhostLayout(n, n_left, n_right, self.kind == "reflect", self.zmin, self.zmax, width)
 
 
-def band_size(depth, h, band: float) -> int:
+@njit(cache=True)
+def band_size(depth, h, band):
     """Particles (counted from the surface, ``depth`` increasing) whose rates need replacing.
 
     A particle is in the band if it lies within ``band * h`` of the surface (the paper's
@@ -190,13 +191,22 @@ def band_size(depth, h, band: float) -> int:
     (a truncated density), i.e. a pair with ``|dz| < 2 max(h_i, h_j)``. With uniform h
     both rules give 4h; with h growing outwards the second one is the stricter.
     """
-    truncated = depth < SUPPORT * h
-    if not truncated.any():
-        return int(np.count_nonzero(depth < band * h))
-    deepest = float(depth[truncated].max())
-    reach = float((depth + SUPPORT * h)[truncated].max())
-    in_band = (depth < band * h) | (depth < reach) | (depth - SUPPORT * h < deepest)
-    return int(np.nonzero(in_band)[0].max()) + 1
+    n = depth.shape[0]
+    deepest = -np.inf        # deepest particle whose own kernel reaches past the surface
+    reach = -np.inf          # farthest such a particle's kernel reaches inwards
+    for k in range(n):
+        if depth[k] < SUPPORT * h[k]:
+            deepest = max(deepest, depth[k])
+            reach = max(reach, depth[k] + SUPPORT * h[k])
+    size = 0
+    if deepest == -np.inf:
+        for k in range(n):
+            size += depth[k] < band * h[k]
+        return size
+    for k in range(n):
+        if depth[k] < band * h[k] or depth[k] < reach or depth[k] - SUPPORT * h[k] < deepest:
+            size = k + 1
+    return size
 
 
 def boundary_bands(z, h, band: float, n_fit: int):
@@ -218,7 +228,8 @@ def boundary_bands(z, h, band: float, n_fit: int):
             (upper_band, np.arange(n - n_hi - n_fit, n - n_hi)))
 
 
-def extrapolate_linear(x, values, band_idx, fit_idx) -> None:
+@njit(cache=True)
+def extrapolate_linear(x, values, band_idx, fit_idx):
     """Replace ``values[band_idx]`` by the least-squares line through ``(x, values)[fit_idx]``.
 
     Limited: a band value may not differ from the line's value at the nearest fit
@@ -229,12 +240,35 @@ def extrapolate_linear(x, values, band_idx, fit_idx) -> None:
     """
     if band_idx.size == 0:
         return
-    xf = x[fit_idx]
-    xc = xf.mean()
-    dx = xf - xc
-    slope = np.dot(dx, values[fit_idx] - values[fit_idx].mean()) / max(np.dot(dx, dx), 1e-300)
-    line = values[fit_idx].mean() + slope * (x[band_idx] - xc)
-    nearest = fit_idx[np.argmin(np.abs(xf[:, None] - x[band_idx][None, :]).min(axis=1))]
-    v_near = values[fit_idx].mean() + slope * (x[nearest] - xc)
-    spread = abs(slope) * (xf.max() - xf.min())
-    values[band_idx] = np.clip(line, v_near - spread, v_near + spread)
+    n_fit = fit_idx.size
+    xc = 0.0
+    vc = 0.0
+    for f in fit_idx:
+        xc += x[f]
+        vc += values[f]
+    xc /= n_fit
+    vc /= n_fit
+    sxx = 0.0
+    sxv = 0.0
+    x_lo = np.inf
+    x_hi = -np.inf
+    for f in fit_idx:
+        dx = x[f] - xc
+        sxx += dx * dx
+        sxv += dx * (values[f] - vc)
+        x_lo = min(x_lo, x[f])
+        x_hi = max(x_hi, x[f])
+    slope = sxv / max(sxx, 1e-300)
+    nearest = fit_idx[0]
+    best = np.inf
+    for f in fit_idx:
+        for b in band_idx:
+            d = abs(x[f] - x[b])
+            if d < best:
+                best = d
+                nearest = f
+    v_near = vc + slope * (x[nearest] - xc)
+    spread = abs(slope) * (x_hi - x_lo)
+    for b in band_idx:
+        line = vc + slope * (x[b] - xc)
+        values[b] = min(max(line, v_near - spread), v_near + spread)

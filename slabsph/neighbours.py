@@ -10,7 +10,9 @@ no tree, no lists.
   symmetrised-kernel sums and pairwise forces see every interacting pair;
 * :func:`number_density_h` -- smoothing lengths that keep a fixed neighbour number,
   ``h = eta / n(h)`` with ``n = sum_s W(z_t - z_s, h)`` (Newton iteration), used for the
-  ions and for the cross-species smoothing lengths (SPEC section 3).
+  ions and for the cross-species smoothing lengths (SPEC section 3);
+* :func:`support_reach` -- the running reach of the kernel supports, which bounds the
+  outward neighbour walks of the pair loops.
 """
 
 from __future__ import annotations
@@ -18,17 +20,17 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
-from .kernels import SUPPORT, dwdh_m4, w_m4
+from .kernels import FASTMATH, NORM_1D, SUPPORT, m4_shape2
 
 
 #: Targets per parallel chunk of :func:`pair_ranges` (each chunk walks its targets in order).
 _CHUNK = 512
-#: Largest galloping step of :func:`_search_from` before it bisects the rest of the array.
+#: Largest galloping step of :func:`search_from` before it bisects the rest of the array.
 _GALLOP_MAX = 16
 
 
 @njit(cache=True, inline="always")
-def _search_from(a, x, k, right):
+def search_from(a, x, k, right):
     """``np.searchsorted(a, x, side="right" if right else "left")`` for sorted ``a``, found by
     galloping outward from the guess ``k`` (steps 1, 2, 4, .. ``_GALLOP_MAX``) and bisecting
     the bracket: O(log |result - k|) near the guess, a plain binary search beyond it.
@@ -131,50 +133,97 @@ def pair_ranges(zt, ht, zs, hs, lo, hi):
                 s_lo = np.searchsorted(right_reach, z, side="right")
                 s_hi = np.searchsorted(left_reach, z, side="left")
             else:
-                g_lo = _search_from(zs, a, g_lo, True)
-                g_hi = _search_from(zs, b, g_hi, False)
-                s_lo = _search_from(right_reach, z, s_lo, True)
-                s_hi = _search_from(left_reach, z, s_hi, False)
+                g_lo = search_from(zs, a, g_lo, True)
+                g_hi = search_from(zs, b, g_hi, False)
+                s_lo = search_from(right_reach, z, s_lo, True)
+                s_hi = search_from(left_reach, z, s_hi, False)
             lo[t] = min(g_lo, s_lo)
             hi[t] = max(g_hi, s_hi)
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, inline="always", fastmath=FASTMATH)
+def _number_sums(zt_, zs, start, hinv):
+    """``sum_s w``, ``sum_s (w + q w')``, ``sum_s (2 w + 4 q w' + q^2 w'')`` (unnormalised,
+    ``q = |z_t - z_s| hinv``) over the sources within ``2 h`` of ``z_t``; ``start`` is the
+    first source at or right of ``z_t``. One walk outward, as the neutral density does."""
+    ns = zs.shape[0]
+    s_w = 0.0
+    s_h = 0.0
+    s_hh = 0.0
+    j = start
+    while j > 0:
+        j -= 1
+        q = (zt_ - zs[np.uintp(j)]) * hinv
+        if not q < SUPPORT:
+            break
+        w, dw, d2w = m4_shape2(q)
+        s_w += w
+        s_h += w + q * dw
+        s_hh += 2.0 * w + q * (4.0 * dw + q * d2w)
+    j = start
+    while j < ns:
+        q = (zs[np.uintp(j)] - zt_) * hinv
+        if not q < SUPPORT:
+            break
+        w, dw, d2w = m4_shape2(q)
+        s_w += w
+        s_h += w + q * dw
+        s_hh += 2.0 * w + q * (4.0 * dw + q * d2w)
+        j += 1
+    return s_w, s_h, s_hh
+
+
+@njit(cache=True, parallel=True, fastmath=FASTMATH)
 def number_density_h(zt, zs, first, last, h, eta, tol, max_iter, n_out, n_iter):
     """Solve ``h_t = eta / n_t`` with ``n_t = sum_s W(|z_t - z_s|, h_t)`` for targets
     ``first <= t < last`` against sorted sources (which may be the targets themselves).
 
-    ``h`` holds initial guesses on entry. ``n_iter[t]`` is -1 where the solve failed.
+    ``h`` holds initial guesses on entry. Halley's iteration, one walk over the sources per
+    step (as :func:`slabsph.physics.hydro.density_h_kernel`); the last correction, below
+    ``tol h``, is taken. The walk's starting source is found by a search that gallops from
+    the previous target's (targets are handled in sorted chunks). ``n_iter[t]`` is -1 where
+    the solve failed.
     """
-    ns = zs.shape[0]
-    for t in prange(first, last):
-        ht = h[t]
-        zt_ = zt[t]
-        it = 0
-        ok = False
-        n = 0.0
-        while it < max_iter:
-            n = 0.0
-            dn = 0.0
-            j = np.searchsorted(zs, zt_ - SUPPORT * ht, side="right")
-            while j < ns and zs[j] - zt_ < SUPPORT * ht:
-                r = abs(zt_ - zs[j])
-                n += w_m4(r, ht)
-                dn += dwdh_m4(r, ht)
-                j += 1
-            f = n - eta / ht
-            fp = dn + eta / (ht * ht)
-            hnew = ht - f / fp if fp > 0.0 and n > 0.0 else 2.0 * ht
-            if hnew > 2.0 * ht:
-                hnew = 2.0 * ht
-            elif hnew < 0.5 * ht:
-                hnew = 0.5 * ht
-            it += 1
-            if abs(hnew - ht) < tol * ht:
+    n_targets = last - first
+    n_chunks = (n_targets + _CHUNK - 1) // _CHUNK
+    for c in prange(n_chunks):
+        t0 = first + c * _CHUNK
+        t1 = min(t0 + _CHUNK, last)
+        start = 0
+        for t in range(t0, t1):
+            ht = h[t]
+            zt_ = zt[t]
+            if t == t0:
+                start = np.searchsorted(zs, zt_, side="left")
+            else:
+                start = search_from(zs, zt_, start, False)
+            it = 0
+            ok = False
+            while it < max_iter:
+                hinv = 1.0 / ht
+                s_w, s_h, s_hh = _number_sums(zt_, zs, start, hinv)
+                n = NORM_1D * hinv * s_w
+                target = eta * hinv
+                f = n - target
+                f1 = -NORM_1D * hinv * hinv * s_h + target * hinv
+                f2 = NORM_1D * hinv * hinv * hinv * s_hh - 2.0 * target * hinv * hinv
+                denominator = 2.0 * f1 * f1 - f * f2
+                if n <= 0.0 or f1 <= 0.0:
+                    hnew = 2.0 * ht
+                elif denominator > 0.0:
+                    hnew = ht - 2.0 * f * f1 / denominator
+                else:
+                    hnew = ht - f / f1
+                if hnew > 2.0 * ht:
+                    hnew = 2.0 * ht
+                elif hnew < 0.5 * ht:
+                    hnew = 0.5 * ht
+                it += 1
+                if abs(hnew - ht) < tol * ht:
+                    ht = hnew
+                    ok = True
+                    break
                 ht = hnew
-                ok = True
-                break
-            ht = hnew
-        h[t] = ht
-        n_out[t] = eta / ht
-        n_iter[t] = it if ok else -1
+            h[t] = ht
+            n_out[t] = eta / ht
+            n_iter[t] = it if ok else -1

@@ -12,11 +12,12 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
-from ..kernels import SUPPORT, dwdr_m4, w_m4
+from ..kernels import FASTMATH, SUPPORT, dwdr_m4, w_m4
+from ..neighbours import search_from
 from .hydro import monaghan_pi
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=True, fastmath=FASTMATH)
 def symmetric_sum(zt, ht, first, last, zs, hs, ws, lo, hi, out):
     """``out_t = sum_s w_s W_ts`` (e.g. eq. 3's neutral density at the ions with ``w = m``)."""
     for t in prange(first, last):
@@ -27,7 +28,7 @@ def symmetric_sum(zt, ht, first, last, zs, hs, ws, lo, hi, out):
         out[t] = acc
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=True, fastmath=FASTMATH)
 def shepard_interpolate(zt, ht, first, last, zs, hs, vol, fs, lo, hi, out):
     """Normalised SPH interpolation ``sum_s V_s f_s W_ts / sum_s V_s W_ts``.
 
@@ -46,7 +47,7 @@ def shepard_interpolate(zt, ht, first, last, zs, hs, vol, fs, lo, hi, out):
         out[t] = num / den if den > 0.0 else np.nan
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=True, fastmath=FASTMATH)
 def gather_sum(z, h, first, last, w, lo, hi, out):
     """``out_a = sum_b w_b W(|z_ab|, h_a)``: the ion summation density of eq. (6) (w = m)."""
     for a in prange(first, last):
@@ -56,7 +57,7 @@ def gather_sum(z, h, first, last, w, lo, hi, out):
         out[a] = acc
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=True, fastmath=FASTMATH)
 def drift_kernel(z, h, m, rho_i, B, v, c, lo, hi, first, last, form, alpha_s, beta_s, eps,
                  correct, out_mag, out_visc, out_diag):
     """Ion force per unit ion mass, magnetic and viscous parts; ``v_d = (mag + visc) / (gamma_AD rho_n)``.
@@ -119,7 +120,7 @@ def drift_kernel(z, h, m, rho_i, B, v, c, lo, hi, first, last, form, alpha_s, be
             out_diag[a] = diag
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=True, fastmath=FASTMATH)
 def induction_kernel(z, h, m, rho_i, B, v, lo, hi, first, last, correct, out):
     """Eq. (14): ``dB_a/dt = sum_b (m_b / rho_i,b) B_a v_ab dW_ab/dz_a`` (ideal, following the ions),
     optionally normalised by the gradient's discrete first moment as in :func:`drift_kernel`."""
@@ -140,27 +141,39 @@ def induction_kernel(z, h, m, rho_i, B, v, lo, hi, first, last, correct, out):
         out[a] = B[a] * acc
 
 
-@njit(cache=True)
+#: Queries per parallel chunk of :func:`neville_interpolate`.
+_NEVILLE_CHUNK = 512
+
+
+@njit(cache=True, parallel=True, fastmath=FASTMATH)
 def neville_interpolate(zq, zs, fs, npts, out):
     """Polynomial interpolation of ``fs(zs)`` at ``zq`` through the ``npts`` nearest sorted
     sources (Neville's algorithm, Press et al. 1992 section 3.1), as the paper does for
     the drift velocity at the neutrals. Near the ends the window is shifted inwards.
+    Sorted queries are handled in parallel chunks, each searching from the previous
+    query's source index.
     """
     ns = zs.shape[0]
+    nq = zq.shape[0]
     k = min(npts, ns)
-    for q in range(zq.shape[0]):
-        j = np.searchsorted(zs, zq[q])
-        start = j - k // 2
-        if start < 0:
-            start = 0
-        if start > ns - k:
-            start = ns - k
+    n_chunks = (nq + _NEVILLE_CHUNK - 1) // _NEVILLE_CHUNK
+    for c in prange(n_chunks):
         p = np.empty(k)
-        for i in range(k):
-            p[i] = fs[start + i]
-        for level in range(1, k):
-            for i in range(k - level):
-                za = zs[start + i]
-                zb = zs[start + i + level]
-                p[i] = ((zq[q] - zb) * p[i] + (za - zq[q]) * p[i + 1]) / (za - zb)
-        out[q] = p[0]
+        j = 0
+        q0 = c * _NEVILLE_CHUNK
+        for q in range(q0, min(q0 + _NEVILLE_CHUNK, nq)):
+            x = zq[q]
+            j = np.searchsorted(zs, x) if q == q0 else search_from(zs, x, j, False)
+            start = j - k // 2
+            if start < 0:
+                start = 0
+            if start > ns - k:
+                start = ns - k
+            for i in range(k):
+                p[i] = fs[start + i]
+            for level in range(1, k):
+                for i in range(k - level):
+                    za = zs[start + i]
+                    zb = zs[start + i + level]
+                    p[i] = ((x - zb) * p[i] + (za - x) * p[i + 1]) / (za - zb)
+            out[q] = p[0]
