@@ -185,8 +185,14 @@ def info(snapshot):
               help="Thermal-instability criterion shaded in the slab figures.")
 @click.option("--exact/--no-exact", default=True,
               help="Overlay the exact solution where one exists (sod).")
-def plot(files, out, criterion, exact):
-    """Plot snapshots (overlaid), or the space-time map of a ti_map.h5 file.
+@click.option("--x", "x_col", metavar="COLUMN",
+              help="Sweep summary (.csv): the column on the x axis (default: the first swept parameter).")
+@click.option("--y", "y_col", metavar="COLUMN",
+              help="Sweep summary (.csv): the column on the y axis (default: the unstable mass "
+                   "fraction at the last output time).")
+def plot(files, out, criterion, exact, x_col, y_col):
+    """Plot snapshots (overlaid), the space-time map of a ti_map.h5 file, or a result of a
+    sweep summary.csv against a swept parameter (--x, --y).
 
     Slab snapshots with cooling give the paper's Fig. 2 (cooling and heating against
     position, unstable regions shaded, one panel per snapshot) in OUT and the physical
@@ -201,7 +207,13 @@ def plot(files, out, criterion, exact):
         _user_error(f"--out {out}: the figure must be a .png or .pdf file")
     written = []
     try:
-        if is_ti_map(files[0]):
+        if files[0].suffix.lower() == ".csv":
+            from .sweep import read_summary
+
+            if len(files) > 1:
+                _user_error("a sweep summary (.csv) is plotted on its own")
+            written.append(plotting.plot_sweep_summary(read_summary(files[0]), out, x_col, y_col))
+        elif is_ti_map(files[0]):
             if len(files) > 1:
                 _user_error("a ti_map.h5 file is plotted on its own")
             written.append(plotting.plot_ti_map(read_ti_map(files[0]), out, criterion))
@@ -224,6 +236,74 @@ def plot(files, out, criterion, exact):
         _user_error(f"{out}: cannot write the figure ({exc.strerror or exc})")
     for path in written:
         click.echo(f"wrote {path}", err=True)
+
+
+@main.command()
+@click.argument("sweep_file", type=click.Path(dir_okay=False, path_type=Path))
+@click.option("--output", "-o", "outdir", type=click.Path(file_okay=False, path_type=Path),
+              help="Sweep directory (overrides [sweep] output).")
+@click.option("--executor", default="dask", show_default=True, type=click.Choice(["dask", "processes"]),
+              help="dask: dask.distributed (pip install 'slabsph[sweep]'), a local cluster unless "
+                   "--scheduler/--scheduler-file/$DASK_SCHEDULER_ADDRESS name one; processes: local "
+                   "processes of the standard library.")
+@click.option("--workers", "-j", type=click.IntRange(min=1),
+              help="Local workers, one Numba thread each (default: one per core).")
+@click.option("--scheduler", metavar="ADDRESS",
+              help="Address of a running Dask scheduler, e.g. tcp://10.0.0.5:8786 "
+                   "(default: $DASK_SCHEDULER_ADDRESS).")
+@click.option("--scheduler-file", type=click.Path(dir_okay=False, path_type=Path),
+              help="Scheduler file of a running Dask scheduler (dask scheduler --scheduler-file).")
+@click.option("--dry-run", is_flag=True, help="List the members, their directories and status; "
+              "run and write nothing.")
+@click.option("--quiet", "-q", is_flag=True, help="No progress lines, no tally.")
+def sweep(sweep_file, outdir, executor, workers, scheduler, scheduler_file, dry_run, quiet):
+    """Run the parameter sweep described by SWEEP_FILE (a TOML file; see docs/sweeps.md).
+
+    Every member runs in OUTPUT/<name>/ like 'slabsph run'; OUTPUT/manifest.json records
+    each member's parameters, status and wall time, OUTPUT/summary.csv its results. Rerun
+    the same command to continue: finished members are skipped, the others rerun. Exit
+    status 1 if a member failed.
+    """
+    from .config import ConfigError
+    from .simulation import OutputDirectoryError
+    from .sweep import load_sweep, plan, run_sweep
+
+    if dry_run:
+        try:
+            sw = load_sweep(sweep_file, outdir)
+            entries, _ = plan(sw)
+        except ConfigError as exc:
+            _user_error(str(exc))
+        click.echo(f"{len(entries)} members ({sw.mode} of {' x '.join(sw.keys)}) in {sw.outdir}, "
+                   f"base {sw.base}:")
+        for e in entries:
+            err = f"  ({e['error']['type']}: {e['error']['message']})" if e["status"] == "failed" else ""
+            params = ", ".join(f"{k} = {v!r}" for k, v in e["parameters"].items())
+            click.echo(f"  {e['name']}  {'done' if e['status'] == 'done' else 'to run'}  {params}{err}")
+        return
+    import signal
+
+    def _terminate(signum, frame):
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGTERM, _terminate)
+    report = None if quiet else (lambda line: click.echo(line, err=True))
+    try:
+        sw = load_sweep(sweep_file, outdir)
+        result = run_sweep(sw, executor=executor, workers=workers, scheduler=scheduler,
+                           scheduler_file=scheduler_file, report=report)
+    except (ConfigError, OutputDirectoryError) as exc:
+        _user_error(str(exc))
+    except KeyboardInterrupt:
+        click.echo("slabsph: sweep interrupted; unfinished members are pending: rerun the same "
+                   "command to continue", err=True)
+        sys.exit(130)
+    except OSError as exc:
+        click.echo(f"slabsph: sweep stopped: cannot write its files ({exc.strerror or exc}); "
+                   f"finished members are intact", err=True)
+        sys.exit(1)
+    if result["failed"]:
+        sys.exit(1)
 
 
 if __name__ == "__main__":  # pragma: no cover

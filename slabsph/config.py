@@ -120,6 +120,16 @@ SCHEMA: dict[str, dict[str, Param]] = {
                       max=100.0, min_exclusive=True),
         "dt_max": _p(math.inf, "float", "upper bound of the time step", "[t]", min=0.0,
                      min_exclusive=True),
+        "ad_integrator": _p("explicit", "str",
+                            "ambipolar drift of the ions (two_fluid): 'explicit' (in the step, "
+                            "which the diffusion limit h^2/eta_AD then bounds) or 'sts' (RKL2 "
+                            "super-time-stepping, Meyer et al. 2014: the step keeps its other "
+                            "limits, and the drift through the frozen neutrals is integrated by "
+                            "super steps over each half of it, Strang split; needs [magnetic] "
+                            "model = 'two_fluid')", choices=("explicit", "sts")),
+        "sts_max_stages": _p(64, "int", "most RKL2 stages of one super step ('sts'); a half step "
+                             "longer than (s^2 + s - 2)/4 explicit diffusion limits is covered by "
+                             "several super steps", min=2),
     },
     "boundary": {
         "kind": _p("periodic", "str",
@@ -474,6 +484,9 @@ def _cross_check(cfg: Config, source: str):
             _fail(source, "[boundary] kind", "the jeans problem needs 'periodic' boundaries")
         if cfg.problem.B0 > 0 and cfg.magnetic.model == "none":
             _fail(source, "[magnetic] model", "B0 > 0 needs a magnetic model ('ideal')")
+    if cfg.timestep.ad_integrator == "sts" and not two_fluid:
+        _fail(source, "[timestep] ad_integrator", "'sts' super-time-steps the ambipolar drift of "
+              "the ions: it needs [magnetic] model = 'two_fluid'")
     if two_fluid and cfg.particles.n_ion < 2:
         _fail(source, "[particles] n_ion", "the 'two_fluid' model needs at least 2 ion particles")
     if not two_fluid and cfg.particles.n_ion != 0:
@@ -503,22 +516,24 @@ def parse_override(text: str) -> tuple[str, str, Any]:
     return sec, key, value
 
 
-def read_toml(path: str | os.PathLike) -> dict:
-    """Read a TOML file; a missing, unreadable or malformed file is a ConfigError."""
+def read_toml(path: str | os.PathLike, kind: str = "config", error=None) -> dict:
+    """Read a TOML file; a missing, unreadable or malformed file is a ConfigError (or the
+    given subclass ``error``), worded for a ``kind`` file ("config", "sweep")."""
     path = os.fspath(path)
+    error = ConfigError if error is None else error
     try:
         with open(path, "rb") as fh:
             return tomllib.load(fh)
     except FileNotFoundError:
-        raise ConfigError(f"{path}: no such config file") from None
+        raise error(f"{path}: no such {kind} file") from None
     except IsADirectoryError:
-        raise ConfigError(f"{path}: is a directory, not a config file") from None
+        raise error(f"{path}: is a directory, not a {kind} file") from None
     except PermissionError:
-        raise ConfigError(f"{path}: cannot read the config file (permission denied)") from None
+        raise error(f"{path}: cannot read the {kind} file (permission denied)") from None
     except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{path}: malformed TOML: {exc}") from None
+        raise error(f"{path}: malformed TOML: {exc}") from None
     except UnicodeDecodeError:
-        raise ConfigError(f"{path}: not a text file") from None
+        raise error(f"{path}: not a text file") from None
 
 
 def load_config(source: str | os.PathLike | Mapping, overrides: list[str] | tuple = (),

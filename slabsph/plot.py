@@ -175,3 +175,113 @@ def plot_ti_map(tmap: dict, out, criterion: str = "profile") -> Path:
     fig.savefig(out, dpi=130)
     plt.close(fig)
     return out
+
+
+# --------------------------------------------------------------------------------------
+# parameter sweeps
+# --------------------------------------------------------------------------------------
+
+#: Code units of swept parameters (config SCHEMA) -> (factor to physical, physical unit).
+_PARAM_UNITS = {
+    "K": (1.0, "K"),
+    "[rho]": (units.density_cgs(1.0), r"g cm$^{-3}$"),
+    "[l]": (units.length_au(1.0), "AU"),
+    "[t]": (units.time_yr(1.0), "yr"),
+    "[u]/[t]": (units.rate_cgs(1.0), r"erg g$^{-1}$ s$^{-1}$"),
+    "[l]^3 [m]^-1 [t]^-1": (units.UNIT_LENGTH_CGS**3 / (units.UNIT_MASS_CGS * units.UNIT_TIME_CGS),
+                            r"cm$^3$ g$^{-1}$ s$^{-1}$"),
+    "[l]^-3/2 [m]^1/2": (units.UNIT_MASS_CGS**0.5 / units.UNIT_LENGTH_CGS**1.5, r"g$^{1/2}$ cm$^{-3/2}$"),
+    "[l]^-15/2 [m]^5/2": (units.UNIT_MASS_CGS**2.5 / units.UNIT_LENGTH_CGS**7.5,
+                          r"g$^{5/2}$ cm$^{-15/2}$"),
+}
+
+
+def _sweep_axis(column: str):
+    """(factor to physical units, axis label) of a sweep-summary column."""
+    import re
+
+    from .config import SCHEMA
+
+    if "." in column:
+        sec, key = column.split(".", 1)
+        p = SCHEMA.get(sec, {}).get(key)
+        unit = p.unit if p is not None else ""
+        if not unit:
+            return 1.0, column
+        if unit in _PARAM_UNITS:
+            factor, label = _PARAM_UNITS[unit]
+            return factor, f"{column} [{label}]"
+        return 1.0, f"{column} [{unit}, code units]"
+    m = re.fullmatch(r"(unstable_mass_fraction|unstable_inner_z_AU)_t(.+)yr", column)
+    if m:
+        what = ("unstable mass fraction" if m.group(1) == "unstable_mass_fraction"
+                else "inner edge |z| of the unstable region [AU]")
+        return 1.0, f"{what} at t = {m.group(2)} yr"
+    return 1.0, {"T_center_final_K": "final central temperature [K]",
+                 "wall_s": "wall time [s]"}.get(column, column)
+
+
+def _legend_entry(column: str, value) -> str:
+    """``T0 = 30 K``: a swept parameter's value in physical units."""
+    name = column.split(".")[-1]
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        return f"{name} = {value}"
+    factor, label = _sweep_axis(column)
+    unit = label[len(column):].strip()[1:-1] if label != column else ""
+    unit = unit if unit and not unit.endswith("code units") else ""
+    return f"{name} = {value * factor:g}" + (f" {unit}" if unit else "")
+
+
+def plot_sweep_summary(table: dict, out, x: str | None = None, y: str | None = None) -> Path:
+    """A result of a sweep summary (``slabsph.sweep.read_summary``) against a swept
+    parameter: one line per combination of the other swept parameters; finished members
+    only. Defaults: ``x`` the first swept parameter, ``y`` the unstable mass fraction at the
+    last output time (else the final central temperature)."""
+    import difflib
+    import math
+
+    columns, params = table["columns"], table["parameters"]
+    if not params:
+        raise ValueError(f"{table['path']}: the summary has no swept parameter columns")
+    if y is None:
+        fractions = [c for c in columns if c.startswith("unstable_mass_fraction_")]
+        y = fractions[-1] if fractions else "T_center_final_K"
+    x = x or params[0]
+    for opt, col in (("--x", x), ("--y", y)):
+        if col not in columns:
+            close = difflib.get_close_matches(col, columns, n=1, cutoff=0.6)
+            raise ValueError(f"{table['path']}: {opt} {col}: no such column"
+                             + (f" (did you mean '{close[0]}'?)" if close else "")
+                             + f"; columns: {', '.join(columns)}")
+    others = [p for p in params if p != x]
+    fx, xlabel = _sweep_axis(x)
+    fy, ylabel = _sweep_axis(y)
+    groups: dict = {}
+    for row in table["rows"]:
+        xv, yv = row.get(x), row.get(y)
+        if row.get("status") != "done" or not isinstance(xv, (int, float)) or \
+                not isinstance(yv, (int, float)) or isinstance(xv, bool) or isinstance(yv, bool) or \
+                math.isnan(xv) or math.isnan(yv):
+            continue
+        key = tuple(row.get(p) for p in others)
+        groups.setdefault(key, []).append((xv * fx, yv * fy))
+    if not groups:
+        raise ValueError(f"{table['path']}: no finished member has numbers in '{x}' and '{y}'")
+    fig, ax = plt.subplots(figsize=(7, 4.8), constrained_layout=True)
+    for k, (key, pts) in enumerate(sorted(groups.items(), key=lambda kv: repr(kv[0]))):
+        pts.sort()
+        label = ", ".join(_legend_entry(p, v) for p, v in zip(others, key)) or None
+        ax.plot([p[0] for p in pts], [p[1] for p in pts], "o-", color=f"C{k % 10}", label=label)
+    xs = [p[0] for pts in groups.values() for p in pts]
+    if min(xs) > 0 and max(xs) / min(xs) > 100:
+        ax.set_xscale("log")
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.grid(alpha=0.3)
+    if others:
+        ax.legend(fontsize=8)
+    ax.set_title(f"sweep {Path(table['path']).parent.name}", fontsize=10)
+    out = Path(out)
+    fig.savefig(out, dpi=130)
+    plt.close(fig)
+    return out

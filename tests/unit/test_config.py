@@ -118,10 +118,27 @@ def test_missing_required_key_is_an_error(sec, key):
         load_config(data)
 
 
-@pytest.mark.parametrize("path", sorted((REPO / "configs").glob("*.toml")), ids=lambda p: p.name)
+def _is_sweep_file(path) -> bool:
+    return "sweep" in tomllib.loads(path.read_text())
+
+
+SHIPPED = sorted((REPO / "configs").glob("*.toml"))
+RUN_CONFIGS = [p for p in SHIPPED if not _is_sweep_file(p)]
+SWEEP_FILES = [p for p in SHIPPED if _is_sweep_file(p)]
+
+
+@pytest.mark.parametrize("path", RUN_CONFIGS, ids=lambda p: p.name)
 def test_shipped_configs_are_valid(path):
     cfg = load_config(path)
     assert cfg.source == str(path)
+
+
+@pytest.mark.parametrize("path", SWEEP_FILES, ids=lambda p: p.name)
+def test_shipped_sweep_files_are_valid(path):
+    from slabsph.sweep import load_sweep
+
+    sweep = load_sweep(path)
+    assert len(sweep.members) >= 2, f"{path.name} expands to {len(sweep.members)} members"
 
 
 # ------------------------------------------------------------------ --set overrides
@@ -280,7 +297,7 @@ def test_toml_roundtrip_of_dict_config(data):
     assert typed(_roundtrip(cfg).to_dict()) == typed(cfg.to_dict())
 
 
-@pytest.mark.parametrize("path", sorted((REPO / "configs").glob("*.toml")), ids=lambda p: p.name)
+@pytest.mark.parametrize("path", RUN_CONFIGS, ids=lambda p: p.name)
 def test_toml_roundtrip_of_shipped_config(path):
     cfg = load_config(path)
     assert typed(_roundtrip(cfg).to_dict()) == typed(cfg.to_dict())
