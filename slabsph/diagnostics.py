@@ -10,7 +10,7 @@ from .physics.gravity import slab_potential_energy
 EV_COLUMNS = (
     "time", "dt", "step", "mass", "momentum", "ekin", "etherm", "emag", "epot", "epext", "etot",
     "rhomax", "vmax", "alphamax", "hmin", "flux", "ionmass", "vdmax", "eheatad",
-    "erad", "ecr", "ead", "ebudget",
+    "erad", "ecr", "ead", "ebudget", "adstages",
 )
 
 
@@ -26,6 +26,8 @@ def global_quantities(clock, ps, G: float = 0.0, boundary=None, p_ext: float = 0
     ambipolar heating power ``eheatad = sum m Gamma_AD``. Cumulative since t = 0: radiated
     ``erad``, cosmic-ray heating ``ecr`` and ambipolar heating ``ead`` (internal: it is the
     dissipated magnetic and kinetic energy); ``ebudget = etot + erad - ecr`` is conserved.
+    ``adstages``: RKL2 stages of the last step's super-time-stepped ambipolar drift (0 when
+    the drift is explicit; :class:`slabsph.Simulation` fills it in).
     """
     ekin = float(np.sum(0.5 * ps.m * ps.v**2))
     etherm = float(np.sum(ps.m * ps.u))
@@ -68,4 +70,5 @@ def global_quantities(clock, ps, G: float = 0.0, boundary=None, p_ext: float = 0
         "ecr": clock.e_cr,
         "ead": clock.e_ad,
         "ebudget": etot + clock.e_rad - clock.e_cr,
+        "adstages": 0,
     }

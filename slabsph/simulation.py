@@ -20,12 +20,13 @@ from typing import Callable
 import numba
 import numpy as np
 
-from . import output, units
+from . import output, sts, units
 from .boundary import Boundary
 from .config import Config, load_config
 from .errors import SimulationError
 from .diagnostics import EV_COLUMNS, global_quantities
 from .integrate import INTEGRATORS
+from .kernels import SUPPORT
 from .physics.eos import EquationOfState
 from .physics.cooling import CoolingModel
 from .physics.ionisation import IonisationLaw
@@ -34,7 +35,7 @@ from .physics.twofluid import TwoFluid, TwoFluidParams
 from .problems import heating_override, initial_conditions
 from .state import Clock, IonSet, ParticleSet
 from .thermal_map import SpaceTimeMap, criterion_flags
-from .timestep import cooling_timestep, ion_timestep, neutral_timestep
+from .timestep import ad_diffusion_timestep, cooling_timestep, ion_timestep, neutral_timestep
 
 #: Relative tolerance for "the clock has reached an output time".
 _TIME_EPS = 1e-12
@@ -53,6 +54,8 @@ class Progress:
     step: int
     dt: float
     wall_s: float
+    #: RKL2 stages of the super-time-stepped ambipolar drift so far in this run (0: explicit)
+    ad_stages: int = 0
 
 
 class Simulation:
@@ -78,6 +81,12 @@ class Simulation:
             self.twofluid = TwoFluid(TwoFluidParams.from_config(cfg),
                                      IonisationLaw.from_config(cfg.ionisation), self.boundary)
         self._advance = INTEGRATORS[cfg.run.integrator]
+        # super-time-stepped ambipolar drift (RKL2): the super steps of the coming step, run
+        # inside its evaluation once the neutrals have moved (see step()), and their count
+        self._sts = self.twofluid is not None and cfg.timestep.ad_integrator == "sts"
+        self._sts_pending = None
+        self.ad_stages_last = 0
+        self.ad_stages_total = 0
         self.clock = clock or Clock()
         self.ions = ions
         self._initial_evaluation = neutrals is None
@@ -144,6 +153,9 @@ class Simulation:
             self.hydro.evaluate(ps, coupling=self._couple_ions)
 
     def _couple_ions(self, ps, layout):
+        if self._sts_pending is not None:
+            pending, self._sts_pending = self._sts_pending, None
+            self._drift_second_half(ps, layout, *pending)
         self.twofluid.evaluate(ps, self.ions, layout, initial=self._initial_evaluation)
         self._initial_evaluation = False
         return ps.a_drag
@@ -155,7 +167,8 @@ class Simulation:
         dt = neutral_timestep(tcfg.criteria, tcfg.courant, ps.h, ps.v, ps.c, ps.acc, ps.alpha,
                               self.hydro_params.beta_over_alpha, ps.mu_max, v_alfven)
         if self.ions is not None:
-            dt = min(dt, ion_timestep(tcfg.criteria, tcfg.courant, self.ions, self.cfg.ambipolar.gamma_ad))
+            dt = min(dt, ion_timestep(tcfg.criteria, tcfg.courant, self.ions, self.cfg.ambipolar.gamma_ad,
+                                      diffusion_limit=not self._sts))
         if self.cooling is not None:
             net = ps.cool - ps.heat_cr - (ps.heat_ad if self.cooling.ad_heating else 0.0)
             dt = min(dt, cooling_timestep(self.cfg.cooling.courant, ps.u, net,
@@ -184,22 +197,29 @@ class Simulation:
         frozen = self.cfg.particles.freeze_neutrals
         ions = self.ions
         eq14 = self.cfg.ambipolar.induction == "eq14"
-        if ions is not None:
-            # ions have no inertia: they move with the velocity of eq. (13); predictor with the
-            # start-of-step rates, corrected below with the end-of-step ones (trapezoidal)
-            ions.v_start[:] = ions.v
-            ions.dBdt_start[:] = ions.dBdt
-            ions.z += dt * ions.v
-            if eq14:
-                ions.B += dt * ions.dBdt
         try:
+            if ions is not None:
+                # ions have no inertia: they move with the velocity of eq. (13); predictor with
+                # the start-of-step rates, corrected below with the end-of-step ones
+                # (trapezoidal). With super-time-stepping the step carries them with the
+                # neutral flow only, and RKL2 super steps add the drift through frozen neutrals
+                # (Strang split: dt/2 here, dt/2 in the evaluation once the neutrals have moved)
+                if self._sts:
+                    self._drift_first_half(dt)
+                ions.v_start[:] = ions.v_n if self._sts else ions.v
+                ions.dBdt_start[:] = ions.dBdt
+                ions.z += dt * ions.v_start
+                if eq14:
+                    ions.B += dt * ions.dBdt
             if frozen:
                 self.evaluate(self.neutrals)
             else:
                 self._advance(self.neutrals, dt, self.evaluate, not self.eos.isothermal)
         except SimulationError as exc:
             raise SimulationError(f"{exc} (in step {self.clock.step + 1}, from t = {self.clock.t:.6g})") from None
-        if ions is not None and self.cfg.run.integrator == "leapfrog":
+        finally:
+            self._sts_pending = None
+        if ions is not None and self.cfg.run.integrator == "leapfrog" and not self._sts:
             ions.z += 0.5 * dt * (ions.v - ions.v_start)
             if eq14:
                 ions.B += 0.5 * dt * (ions.dBdt - ions.dBdt_start)
@@ -216,9 +236,88 @@ class Simulation:
         self.clock.dt = self.timestep()
         return dt
 
+    # -- super-time-stepped ambipolar drift (ad_integrator = "sts") ----------------------
+    # A step of dt is Strang split, D(dt/2) T(dt) D(dt/2): D is the drift of the ions through
+    # frozen neutrals (RKL2 super steps), T the explicit step, in which the ions are carried by
+    # the neutral flow (trapezoidal, like the explicit ions) while the neutrals take their
+    # leapfrog step. The second D runs inside the step's evaluation, once the neutrals have
+    # moved and their densities are known, and is followed by the full evaluation, so the
+    # stored rates are those of the end-of-step state, as with the explicit drift.
+
+    def _drift_first_half(self, dt: float) -> None:
+        """First half of the super-time-stepped drift of a step of ``dt``, through the neutrals
+        at the start of the step, and the plan of both halves: the stages follow from
+        ``dt/2`` over the explicit diffusion limit of the stored state alone (a restart stays
+        bitwise). The ions' neutral velocity (and eq. 14's transport rate) is then evaluated
+        at their new positions for the transport predictor."""
+        ps, ions = self.neutrals, self.ions
+        dt_explicit = ad_diffusion_timestep(self.cfg.timestep.courant, ions, self.cfg.ambipolar.gamma_ad)
+        cycles, stages = sts.plan(0.5 * dt / dt_explicit, self.cfg.timestep.sts_max_stages)
+        # the neutrals are sorted (and wrapped) by their last evaluation; the layer is the one
+        # NeutralHydro.density starts from, wide enough for every neighbour of the ions
+        width = 1.25 * SUPPORT * float(max(np.max(ps.h), np.max(ps.h_x)))
+        layout = self.boundary.ghosts(ps.z, width)
+        self._super_step(ps, layout, 0.5 * dt, cycles, stages)
+        self.twofluid.ion_drift(ps, ions, layout,
+                                induction="neutral" if self.cfg.ambipolar.induction == "eq14" else None)
+        self._sts_pending = (dt, cycles, stages)
+        self.ad_stages_last = 2 * cycles * stages
+
+    def _drift_second_half(self, ps, layout, dt: float, cycles: int, stages: int) -> None:
+        """Close the transport of the ions (the trapezoidal corrector with the neutral velocity
+        at the end of the step, leapfrog only) and take the second half of the drift, through
+        the neutrals ``ps`` at the end of the step (``layout`` their ghosts)."""
+        ions = self.ions
+        if self.cfg.run.integrator == "leapfrog":
+            eq14 = self.cfg.ambipolar.induction == "eq14"
+            self.twofluid.ion_drift(ps, ions, layout, induction="neutral" if eq14 else None)
+            ions.z += 0.5 * dt * (ions.v_n - ions.v_start)
+            if eq14:
+                ions.B += 0.5 * dt * (ions.dBdt - ions.dBdt_start)
+        self._super_step(ps, layout, 0.5 * dt, cycles, stages)
+
+    def _super_step(self, ps, layout, dt: float, cycles: int, stages: int) -> None:
+        """The ambipolar drift of the ions over ``dt`` by ``cycles`` RKL2 super steps of
+        ``stages`` stages (:mod:`slabsph.sts`): ``dz_a/dt = v_d(z)`` (and eq. 14's ``dB_a/dt``
+        with ``v_d`` for ``induction = "eq14"``) through the neutrals ``ps``, held frozen."""
+        ions = self.ions
+        n = ions.n
+        ref_ids = ions.ids.copy()
+        slot = np.full(int(np.max(ref_ids)) + 1, -1, dtype=np.int64)
+        slot[ref_ids] = np.arange(n)     # ion id -> index in the super step's fixed order
+        z0 = ions.z.copy()
+        eq14 = self.cfg.ambipolar.induction == "eq14"
+
+        def drift(y):
+            # y (fixed order): displacement since the start of the super steps [, field]
+            k = slot[ions.ids]
+            ions.z[:] = z0[k] + y[:n][k]
+            if eq14:
+                ions.B[:] = y[n:][k]
+            v_d, dbdt = self.twofluid.drift_rate(ps, ions, layout)
+            k = slot[ions.ids]           # the ions were re-sorted
+            rate = np.empty_like(y)
+            rate[:n][k] = v_d
+            if eq14:
+                rate[n:][k] = dbdt
+            return rate
+
+        y = np.zeros(2 * n if eq14 else n)
+        if eq14:
+            y[n:] = ions.B
+        for _ in range(cycles):
+            y = sts.rkl2_step(y, drift, dt / cycles, stages)
+        k = slot[ions.ids]
+        ions.z[:] = z0[k] + y[:n][k]
+        if eq14:
+            ions.B[:] = y[n:][k]
+        self.ad_stages_total += cycles * stages
+
     def diagnostics(self) -> dict:
-        return global_quantities(self.clock, self.neutrals, G=self.hydro.G,
-                                 boundary=self.boundary, p_ext=self.p_ext, ions=self.ions)
+        row = global_quantities(self.clock, self.neutrals, G=self.hydro.G,
+                                boundary=self.boundary, p_ext=self.p_ext, ions=self.ions)
+        row["adstages"] = self.ad_stages_last
+        return row
 
     # -- the run loop -----------------------------------------------------------------
     def request_stop(self, reason: str = "stop requested") -> None:
@@ -301,7 +400,8 @@ class Simulation:
         ``resume``: this simulation was restored from a snapshot or checkpoint of a run in
         ``outdir``; its ``.ev`` file is continued, not restarted. A stop request (signal,
         or a file named ``stop`` in ``outdir``) writes ``checkpoint.h5`` and returns.
-        Returns a summary dict (steps, wall time, outputs written, stopped).
+        Returns a summary dict (steps, wall time, outputs written, stopped, and the RKL2
+        stages of a super-time-stepped ambipolar drift, ``ad_stages``).
         """
         cfg = self.cfg
         t_end = cfg.run.t_end
@@ -329,6 +429,7 @@ class Simulation:
         wall0 = time.perf_counter()
         last_checkpoint = wall0
         steps0 = self.clock.step
+        stages0 = self.ad_stages_total
         self._budget0 = self.diagnostics()["ebudget"]
         self._warned = False
         try:
@@ -387,7 +488,7 @@ class Simulation:
                     break
                 if progress is not None:
                     progress(Progress(self.clock.t, t_end, self.clock.step, dt,
-                                      time.perf_counter() - wall0))
+                                      time.perf_counter() - wall0, self.ad_stages_total - stages0))
         finally:
             if ev is not None:
                 ev.close()
@@ -395,7 +496,8 @@ class Simulation:
                 output.write_ti_map(outdir / "ti_map.h5", tmap, units.time_yr(1.0), units.length_au(1.0))
         wall = time.perf_counter() - wall0
         return {"steps": self.clock.step - steps0, "wall_s": wall, "t": self.clock.t,
-                "snapshots": [str(p) for p in written], "outdir": str(outdir), "stopped": stopped}
+                "snapshots": [str(p) for p in written], "outdir": str(outdir), "stopped": stopped,
+                "ad_stages": self.ad_stages_total - stages0}
 
     def instability_flags(self) -> dict:
         """Thermal-instability flags of the neutrals for the configured criteria (SPEC 6)."""

@@ -27,11 +27,14 @@ def neutral_timestep(criteria: str, courant: float, h, v, c, acc, alpha, beta_ov
     return courant * min(cour, accel)
 
 
-def ion_timestep(criteria: str, courant: float, ions, gamma_ad: float) -> float:
+def ion_timestep(criteria: str, courant: float, ions, gamma_ad: float,
+                 diffusion_limit: bool = True) -> float:
     """Ion limits. ``paper``: eq. (33) with the ion Alfven speed ``B / sqrt(mu0 rho_i)`` and
     the smallest of the ion's smoothing lengths. ``physical``: the fast signal speed of
     the coupled fluid, ``h / (c_s + v_A,n + |v|)`` with ``v_A,n = B / sqrt(mu0 rho_n)``, and
-    the ambipolar-diffusion limit ``h^2 / eta_AD``, ``eta_AD = B^2 / (mu0 gamma_AD rho_i rho_n)``.
+    the ambipolar-diffusion limit ``h^2 / eta_AD``, ``eta_AD = B^2 / (mu0 gamma_AD rho_i rho_n)``
+    (:func:`ad_diffusion_timestep`), left out with ``diffusion_limit = False`` (the drift is
+    super-time-stepped, :mod:`slabsph.sts`).
     """
     h = np.minimum(ions.h, ions.h_x)
     if criteria == "paper":
@@ -40,10 +43,21 @@ def ion_timestep(criteria: str, courant: float, ions, gamma_ad: float) -> float:
                                    np.min(h / np.maximum(np.abs(ions.v), _TINY))))
     v_an = np.abs(ions.B) / np.sqrt(ions.rho_n)
     signal = np.min(h / np.maximum(ions.c + v_an + np.abs(ions.v), _TINY))
+    if not diffusion_limit:
+        return courant * float(signal)
+    return courant * float(min(signal, _diffusion_time(ions, gamma_ad)))
+
+
+def _diffusion_time(ions, gamma_ad: float) -> float:
     eta_ad = ions.B**2 / (gamma_ad * ions.rho_i * ions.rho_n)
     # the drift is a sum over ions: its stability is set by the ion smoothing length
-    diffusion = np.min(ions.h * ions.h / np.maximum(eta_ad, _TINY))
-    return courant * float(min(signal, diffusion))
+    return np.min(ions.h * ions.h / np.maximum(eta_ad, _TINY))
+
+
+def ad_diffusion_timestep(courant: float, ions, gamma_ad: float) -> float:
+    """The explicit ambipolar-diffusion limit ``C min_a h_a^2 / eta_AD,a`` of the ``physical``
+    criteria, whatever the criteria in use: the explicit step the super steps are measured in."""
+    return courant * float(_diffusion_time(ions, gamma_ad))
 
 
 def cooling_timestep(courant: float, u, net_cooling, relaxation_rate) -> float:

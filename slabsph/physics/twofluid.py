@@ -5,8 +5,8 @@ After the neutral densities (eq. 3) are known, :meth:`TwoFluid.evaluate`
 1. sorts the ions, builds their ghosts, and solves the smoothing lengths that keep a
    fixed neighbour number: ions among ions, ions among neutrals, neutrals among ions;
 2. interpolates the neutral density (SPH summation), velocity and sound speed at the ions;
-3. sets the ion density from the ionisation law (eq. 4) at both species and the ion
-   masses by eq. (5) in closed form, ``m_a = rho_i,a V_a`` with the SPH volume
+3. sets the ion density from the ionisation law (eq. 4) (at the neutrals: step 6) and
+   the ion masses by eq. (5) in closed form, ``m_a = rho_i,a V_a`` with the SPH volume
    ``V_a = 1 / sum_b W_ab``, so that the ion summation density (eq. 6) follows eq. (4);
 4. gets the field: each ion carries a constant magnetic flux ``phi_a`` (the field is
    frozen into the ions, eq. 24 following the ions; ``induction = "flux"``), so
@@ -16,6 +16,10 @@ After the neutral densities (eq. 3) are known, :meth:`TwoFluid.evaluate`
    the ion velocity (eq. 13) and the induction rate (eq. 14);
 6. interpolates the drift to the neutrals (Neville polynomial through the nearest ions,
    or SPH) and returns the drag acceleration (eq. 11) and the heating rate (eq. 28).
+
+Steps 1-5 are :meth:`TwoFluid.ion_drift`, step 6 :meth:`TwoFluid.neutral_coupling`: the
+super steps of the drift (``[timestep] ad_integrator = "sts"``, :mod:`slabsph.sts`) move
+the ions through frozen neutrals and need only the first (:meth:`TwoFluid.drift_rate`).
 
 On a free slab (``extrapolate``) the ions of the surface bands, and bared ions (beyond
 the last neutral, so with no neutral neighbour), get their drift by linear
@@ -51,13 +55,17 @@ class TwoFluidParams:
     eta: float
     h_tol: float
     h_max_iter: int
+    #: the drift is super-time-stepped (``[timestep] ad_integrator = "sts"``): the ions are
+    #: carried by the neutral flow between the super steps
+    split_drift: bool = False
 
     @classmethod
     def from_config(cls, cfg) -> "TwoFluidParams":
         ad = cfg.ambipolar
         return cls(ad.gamma_ad, 10 if ad.drift_form == "eq10" else 7, ad.neutral_drift,
                    ad.neville_points, ad.alpha_star, ad.beta_star, ad.softening, ad.induction,
-                   ad.gradient_correction, ad.viscosity_velocity, cfg.particles.eta, cfg.particles.h_tolerance, cfg.particles.h_max_iterations)
+                   ad.gradient_correction, ad.viscosity_velocity, cfg.particles.eta, cfg.particles.h_tolerance, cfg.particles.h_max_iterations,
+                   split_drift=cfg.timestep.ad_integrator == "sts")
 
 
 def _solve_h(zt, zs, first, last, h, prm, what):
@@ -88,7 +96,31 @@ class TwoFluid:
         """Fill the ion state and the neutrals' ``rho_i``, ``v_d``, ``a_drag``, ``heat_ad``.
 
         ``initial``: the set-up evaluation, where the field of ``induction = "eq14"`` runs is
-        initialised from the fluxes the ions were given.
+        initialised from the fluxes the ions were given. With ``split_drift`` (super-time-
+        stepped drift, ``[timestep] ad_integrator = "sts"``) the stored induction rate
+        ``ions.dBdt`` is that of the transport with the neutrals, eq. (14) with ``v_n``; the
+        drift's part is integrated by the super steps (:meth:`drift_rate`).
+        """
+        ion_layout = self.ion_drift(neutrals, ions, neutral_layout, initial,
+                                    induction="neutral" if self.params.split_drift else "ion")
+        self.neutral_coupling(neutrals, ions, ion_layout)
+
+    def drift_rate(self, neutrals, ions, neutral_layout):
+        """The ambipolar operator of the super steps at the current ion positions (neutrals
+        frozen): ``dz_a/dt = v_d,a`` and, with ``induction = "eq14"``, ``dB_a/dt`` of eq. (14)
+        with the drift velocity alone (else None). Fills the ion state like :meth:`ion_drift`."""
+        eq14 = self.params.induction == "eq14"
+        self.ion_drift(neutrals, ions, neutral_layout, induction="drift" if eq14 else None)
+        return ions.v_d, (ions.dBdt if eq14 else None)
+
+    def ion_drift(self, neutrals, ions, neutral_layout, initial: bool = False,
+                  induction: str | None = "ion"):
+        """The ion part (steps 1-5): sort, ghosts, smoothing lengths, neutral quantities at the
+        ions, ionisation, masses, field, drift velocity, ion velocity and induction rate.
+
+        ``induction``: the velocity eq. (14) is evaluated with, ``"ion"`` (eq. 13's
+        ``v_n + v_d``), ``"neutral"`` (``v_n``), ``"drift"`` (``v_d``), or None to skip it.
+        Returns the ion ghost layout for :meth:`neutral_coupling`.
         """
         prm = self.params
         bnd = self.boundary
@@ -123,7 +155,6 @@ class TwoFluid:
         ambipolar.shepard_interpolate(ions.z, ions.h_x, 0, ni, zn, hxn, vol_n,
                                       lay_n.extend(neutrals.c), lo, hi, ions.c)
         ions.rho_i[:] = self.law(ions.rho_n)
-        neutrals.rho_i[:] = self.law(neutrals.rho)
 
         # -- boundary bands and bared ions (free slab) --------------------------------------
         band = np.zeros(ni, dtype=bool)
@@ -190,11 +221,23 @@ class TwoFluid:
             sigma_i = np.interp(ions.z, neutrals.z, sigma_n)
             self._extrapolate_ion_bands(sigma_i, ions.v_d, band)
         ions.v[:] = ions.v_n + ions.v_d
-        dbdt = np.empty(zi.shape[0])
-        ambipolar.induction_kernel(zi, h_ii, m_i, rho_i_e, B_e, lay_i.extend_velocity(ions.v),
-                                   lo_ii, hi_ii, lay_i.first, lay_i.last,
-                                   prm.gradient_correction, dbdt)
-        ions.dBdt[:] = dbdt[real_i]
+        if induction is not None:
+            v_ind = {"ion": ions.v, "neutral": ions.v_n, "drift": ions.v_d}[induction]
+            dbdt = np.empty(zi.shape[0])
+            ambipolar.induction_kernel(zi, h_ii, m_i, rho_i_e, B_e, lay_i.extend_velocity(v_ind),
+                                       lo_ii, hi_ii, lay_i.first, lay_i.last,
+                                       prm.gradient_correction, dbdt)
+            ions.dBdt[:] = dbdt[real_i]
+        return lay_i
+
+    def neutral_coupling(self, neutrals, ions, ion_layout) -> None:
+        """The neutral part (step 6), after :meth:`ion_drift`: ion density at the neutrals
+        (eq. 4), the drift interpolated to them, the drag (eq. 11) and the heating (eq. 28)."""
+        prm = self.params
+        lay_i = ion_layout
+        neutrals.rho_i[:] = self.law(neutrals.rho)
+        zi = lay_i.extend_position(ions.z)
+        m_i, rho_i_e = lay_i.extend(ions.m), lay_i.extend(ions.rho_i)
 
         # -- drift at the neutrals, drag (eq. 11) and heating (eq. 28) --------------------
         vd_e = lay_i.extend_velocity(ions.v_d)

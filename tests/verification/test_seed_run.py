@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import slabsph
-from tests.helpers.runs import CONFIGS, REPO
+from tests.helpers.runs import CONFIGS, REPO, cli_run
 
 #: Issue 5: the energy budget (etot + radiated - cosmic-ray heating) closes to 1e-3.
 BUDGET_TOL = 1e-3
@@ -20,11 +20,8 @@ LOW_RES = 200
 
 @pytest.fixture(scope="module")
 def seed_run(tmp_path_factory):
-    out = tmp_path_factory.mktemp("seed")
-    proc = subprocess.run([sys.executable, "-m", "slabsph.cli", "run", str(CONFIGS / "seed_paper.toml"),
-                           "--output", str(out), "--quiet"], cwd=REPO, capture_output=True, text=True)
-    assert proc.returncode == 0, proc.stderr
-    return out
+    # shared with tests/verification/test_sts.py (one CLI run of the config per session)
+    return cli_run(tmp_path_factory, "seed_paper")[0]
 
 
 def test_run_completes_with_all_outputs(seed_run):
@@ -81,7 +78,9 @@ def _compare(a, b):
 def test_paper_and_physical_time_step_criteria_agree(record_property):
     base = [f"particles.n_neutral={LOW_RES}", f"particles.n_ion={LOW_RES}"]
     physical = _final_profiles(base)
-    paper = _final_profiles(base + ["timestep.criteria=paper"])
+    # eq. 33 with the paper's scheme, the drift inside the step (the config super-time-steps it,
+    # which is pointless below the explicit diffusion limit)
+    paper = _final_profiles(base + ["timestep.criteria=paper", "timestep.ad_integrator=explicit"])
     diff = _compare(physical, paper)
     record_property("inner", diff["inner"])
     record_property("outer", diff["outer"])
