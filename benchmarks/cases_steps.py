@@ -44,8 +44,11 @@ def hydro_simulation(n: int, threads: int, outdir: str):
     return sim
 
 
-def seed_overrides(n_total: int | None, threads: int, outdir: str, t_end: float | None = None) -> list[str]:
+def seed_overrides(n_total: int | None, threads: int, outdir: str, t_end: float | None = None,
+                   ad_integrator: str | None = None) -> list[str]:
     out = [f"run.threads={int(threads)}", f"output.dir={toml_string(outdir)}"]
+    if ad_integrator is not None:
+        out.append(f"timestep.ad_integrator={toml_string(ad_integrator)}")
     if n_total is not None:
         out += [f"particles.n_neutral={n_total // 2}", f"particles.n_ion={n_total - n_total // 2}"]
     if t_end is not None:
@@ -95,13 +98,16 @@ def run_twofluid_step(settings: Settings) -> list[dict]:
         for n in settings.twofluid_sizes:
             for threads in settings.threads:
                 try:
-                    cfg = slabsph.load_config(SEED_CONFIG, seed_overrides(n, threads, tmp, t_end=0.01))
+                    # one step of the physics: the drift inside the step (with "sts" a step
+                    # holds a variable number of drift stages; seed_run measures that)
+                    cfg = slabsph.load_config(SEED_CONFIG, seed_overrides(n, threads, tmp, t_end=0.01,
+                                                                          ad_integrator="explicit"))
                     sim = slabsph.Simulation(cfg)
                     n_all = sim.neutrals.n + (sim.ions.n if sim.ions is not None else 0)
                     samples = _time_steps(sim, settings)
                     s = summarise(samples)
                     rec = record("twofluid_step", n_all, threads, s.pop("wall_s"), 1,
-                                 variant="seed_paper.toml", n_neutral=sim.neutrals.n,
+                                 variant="seed_paper.toml, explicit AD", ad_integrator="explicit", n_neutral=sim.neutrals.n,
                                  n_ion=sim.ions.n if sim.ions is not None else 0,
                                  steps_taken=sim.clock.step, **s)
                     out.append(rec)
@@ -141,12 +147,16 @@ def run_seed_run(settings: Settings) -> list[dict]:
             summary = sim.run(progress=_Progress())
             n_all = sim.neutrals.n + (sim.ions.n if sim.ions is not None else 0)
             full = record("seed_run", n_all, threads, summary["wall_s"], max(summary["steps"], 1),
-                          variant=f"criteria={default_criteria}", extrapolated=False,
-                          t_end=cfg.run.t_end, setup_s=setup_s,
+                          variant=f"criteria={default_criteria}, ad_integrator={cfg.timestep.ad_integrator}",
+                          ad_integrator=cfg.timestep.ad_integrator, ad_stages=summary.get("ad_stages"),
+                          extrapolated=False, t_end=cfg.run.t_end, setup_s=setup_s,
                           mean_dt=cfg.run.t_end / max(summary["steps"], 1),
                           snapshots=len(summary["snapshots"]))
             out.append(full)
             log(_line(full))
+            if cfg.timestep.ad_integrator != "explicit":
+                out.append(_explicit_twin(slabsph, threads, tmp, full))
+                log(_line(out[-1]))
         except Exception as exc:  # noqa: BLE001
             extra = {"variant": f"criteria={default_criteria}", "threads": threads,
                      "wall_until_failure_s": time.perf_counter() - t0}
@@ -171,6 +181,25 @@ def run_seed_run(settings: Settings) -> list[dict]:
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
     return out
+
+
+def _explicit_twin(slabsph, threads, tmp, sts_record) -> dict:
+    """The same seed run with the drift inside the step (bound by the explicit AD limit),
+    end to end: the reference of the super-time-stepping's step saving."""
+    cfg = slabsph.load_config(SEED_CONFIG, seed_overrides(None, threads, tmp + "/explicit",
+                                                          ad_integrator="explicit"))
+    try:
+        summary = slabsph.Simulation(cfg).run(progress=_Progress())
+    except Exception as exc:  # noqa: BLE001
+        return failed("seed_run", exc, variant="ad_integrator=explicit", ad_integrator="explicit")
+    steps = max(summary["steps"], 1)
+    rec = record("seed_run", sts_record["n"], threads, summary["wall_s"], steps,
+                 variant=f"criteria={cfg.timestep.criteria}, ad_integrator=explicit",
+                 ad_integrator="explicit", extrapolated=False, t_end=cfg.run.t_end,
+                 mean_dt=cfg.run.t_end / steps)
+    sts_record["ad_explicit_steps"] = steps
+    sts_record["explicit_over_sts_steps"] = steps / sts_record["steps"]
+    return rec
 
 
 def _extrapolate(slabsph, threads, tmp, ref_steps, ref_note, default_criteria, max_wall=20.0,

@@ -15,7 +15,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 from ..units import KB_OVER_MH
 
@@ -74,14 +74,17 @@ class EquationOfState:
         return np.asarray(T, dtype=float) / self.kelvin_per_u
 
 
-@njit(cache=True)
+@njit(cache=True, parallel=True)
 def eos_kernel(rho, u, gamma, isothermal, cs2_iso, p_out, c_out):
-    """Pressure and sound speed of every particle (eqs. 18-19 or their simple forms)."""
-    for i in range(rho.shape[0]):
+    """Pressure and sound speed of every particle (eqs. 18-19 or their simple forms):
+    ``p = (gamma - 1) rho u``, ``c = sqrt(gamma p / rho) = sqrt(gamma (gamma - 1) u)``."""
+    c_iso = np.sqrt(cs2_iso)
+    g1 = gamma - 1.0
+    gg1 = gamma * g1
+    for i in prange(rho.shape[0]):
         if isothermal:
             p_out[i] = cs2_iso * rho[i]
-            c_out[i] = np.sqrt(cs2_iso)
+            c_out[i] = c_iso
         else:
-            p = (gamma - 1.0) * rho[i] * u[i]
-            p_out[i] = p
-            c_out[i] = np.sqrt(gamma * p / rho[i])
+            p_out[i] = g1 * rho[i] * u[i]
+            c_out[i] = np.sqrt(gg1 * u[i])
