@@ -5,6 +5,8 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
+
 import slabsph
 
 REPO = Path(__file__).resolve().parents[2]
@@ -39,3 +41,10 @@ def cli_run(tmp_path_factory, name, overrides=()):
         assert proc.returncode == 0, proc.stderr
         _CLI_RUNS[key] = (out, wall)
     return _CLI_RUNS[key]
+
+
+def field_mode_amplitude(ions, k):
+    """Amplitude of the ``sin(k z)`` Fourier mode of the ion field ``B``, volume-weighted
+    with the ions' SPH volumes ``m / rho_i`` (the ad_diffusion observable)."""
+    vol = ions.m / ions.rho_i
+    return 2 * np.sum(vol * (ions.B - np.mean(ions.B)) * np.sin(k * ions.z)) / np.sum(vol)

@@ -6,7 +6,7 @@ import pytest
 
 import slabsph
 from tests.helpers.analytic import ad_wave_roots
-from tests.helpers.runs import CONFIGS
+from tests.helpers.runs import CONFIGS, field_mode_amplitude
 
 #: Issue 4: AD decay rate within 1% with >= 64 ions per wavelength.
 DIFFUSION_TOL = 0.01
@@ -23,9 +23,7 @@ def _diffusion_rate(n, extra=()):
     k = 2 * np.pi * cfg.problem.wavelengths / (cfg.boundary.zmax - cfg.boundary.zmin)
 
     def amplitude():
-        io = sim.ions
-        vol = io.m / io.rho_i
-        return 2 * np.sum(vol * (io.B - np.mean(io.B)) * np.sin(k * io.z)) / np.sum(vol)
+        return field_mode_amplitude(sim.ions, k)
 
     flux0 = sim.diagnostics()["flux"]
     ts, amps = [0.0], [amplitude()]

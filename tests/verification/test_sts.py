@@ -10,7 +10,7 @@ import slabsph
 from slabsph import sts
 from slabsph.errors import SimulationError
 from slabsph.timestep import ad_diffusion_timestep
-from tests.helpers.runs import CONFIGS, cli_run
+from tests.helpers.runs import CONFIGS, cli_run, field_mode_amplitude
 
 #: Issue 6: with sts the ad_diffusion decay rate within 1% of exp(-eta k^2 t) ...
 DIFFUSION_TOL = 0.01
@@ -104,9 +104,7 @@ def _diffusion_rate(integrator, induction="flux", n=64):
     k = 2 * np.pi * cfg.problem.wavelengths / (cfg.boundary.zmax - cfg.boundary.zmin)
 
     def amplitude():
-        io = sim.ions
-        vol = io.m / io.rho_i
-        return 2 * np.sum(vol * (io.B - np.mean(io.B)) * np.sin(k * io.z)) / np.sum(vol)
+        return field_mode_amplitude(sim.ions, k)
 
     flux0 = sim.diagnostics()["flux"]
     ts, amps, ratios = [0.0], [amplitude()], []
