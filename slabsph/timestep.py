@@ -9,22 +9,47 @@ shocks stable. Pure functions of the particle arrays.
 from __future__ import annotations
 
 import numpy as np
+from numba import njit, prange
 
 _TINY = 1e-300
+
+
+#: Particles per parallel chunk of :func:`_neutral_limits`.
+_CHUNK = 4096
+
+
+@njit(cache=True, parallel=True)
+def _neutral_limits(paper, h, v, c, acc, alpha, beta_over_alpha, mu_max, v_alfven, with_alfven):
+    """``(min h / signal, min h / |a|)`` over the particles (chunked parallel minima).
+    ``paper``: the signal is ``|v|``; else ``c + |v| + 1.2 (alpha c + beta mu_max) [+ v_A]``."""
+    n = h.shape[0]
+    n_chunks = (n + _CHUNK - 1) // _CHUNK
+    cour = np.full(n_chunks, np.inf)
+    accel = np.full(n_chunks, np.inf)
+    for k in prange(n_chunks):
+        best_c = np.inf
+        best_a = np.inf
+        for i in range(k * _CHUNK, min((k + 1) * _CHUNK, n)):
+            if paper:
+                signal = abs(v[i])
+            else:
+                signal = c[i] + abs(v[i]) + 1.2 * (alpha[i] * c[i] + beta_over_alpha * alpha[i] * mu_max[i])
+                if with_alfven:
+                    signal += v_alfven[i]
+            best_c = min(best_c, h[i] / max(signal, _TINY))
+            best_a = min(best_a, h[i] / max(abs(acc[i]), _TINY))
+        cour[k] = best_c
+        accel[k] = best_a
+    return cour.min(), accel.min()
 
 
 def neutral_timestep(criteria: str, courant: float, h, v, c, acc, alpha, beta_over_alpha,
                      mu_max, v_alfven=None) -> float:
     """Smallest per-particle time step of the neutrals (infinite if nothing limits it)."""
-    accel = np.min(np.sqrt(h / np.maximum(np.abs(acc), _TINY)))
-    if criteria == "paper":
-        advect = np.min(h / np.maximum(np.abs(v), _TINY))
-        return courant * min(advect, accel)
-    signal = c + np.abs(v) + 1.2 * (alpha * c + beta_over_alpha * alpha * mu_max)
-    if v_alfven is not None:
-        signal = signal + v_alfven
-    cour = np.min(h / np.maximum(signal, _TINY))
-    return courant * min(cour, accel)
+    with_alfven = v_alfven is not None
+    cour, accel = _neutral_limits(criteria == "paper", h, v, c, acc, alpha, float(beta_over_alpha),
+                                  mu_max, v_alfven if with_alfven else h, with_alfven)
+    return courant * min(cour, float(np.sqrt(accel)))
 
 
 def ion_timestep(criteria: str, courant: float, ions, gamma_ad: float,
