@@ -12,9 +12,26 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
-from ..kernels import FASTMATH, SUPPORT, dwdr_m4, w_m4
+from ..kernels import FASTMATH, NORM_1D, SUPPORT, m4_dshape, m4_shape
 from ..neighbours import search_from
 from .hydro import monaghan_pi
+
+
+@njit(cache=True, inline="always", fastmath=FASTMATH)
+def _w_sym(r, hinv_1, hinv_2):
+    """Symmetrised kernel ``(W(r, h_1) + W(r, h_2)) / 2`` from the inverse smoothing lengths."""
+    q1 = r * hinv_1
+    q2 = r * hinv_2
+    w1 = m4_shape(q1)[0] * hinv_1 if q1 < SUPPORT else 0.0
+    w2 = m4_shape(q2)[0] * hinv_2 if q2 < SUPPORT else 0.0
+    return 0.5 * NORM_1D * (w1 + w2)
+
+
+@njit(cache=True, inline="always", fastmath=FASTMATH)
+def _dw_sym(r, hinv_1, hinv_2):
+    """Symmetrised radial gradient ``(dW/dr(r, h_1) + dW/dr(r, h_2)) / 2``."""
+    return 0.5 * NORM_1D * (m4_dshape(r * hinv_1) * hinv_1 * hinv_1
+                            + m4_dshape(r * hinv_2) * hinv_2 * hinv_2)
 
 
 @njit(cache=True, parallel=True, fastmath=FASTMATH)
@@ -22,9 +39,9 @@ def symmetric_sum(zt, ht, first, last, zs, hs, ws, lo, hi, out):
     """``out_t = sum_s w_s W_ts`` (e.g. eq. 3's neutral density at the ions with ``w = m``)."""
     for t in prange(first, last):
         acc = 0.0
+        hinv_t = 1.0 / ht[t]
         for s in range(lo[t], hi[t]):
-            r = abs(zt[t] - zs[s])
-            acc += ws[s] * 0.5 * (w_m4(r, ht[t]) + w_m4(r, hs[s]))
+            acc += ws[s] * _w_sym(abs(zt[t] - zs[s]), hinv_t, 1.0 / hs[s])
         out[t] = acc
 
 
@@ -39,9 +56,9 @@ def shepard_interpolate(zt, ht, first, last, zs, hs, vol, fs, lo, hi, out):
     for t in prange(first, last):
         num = 0.0
         den = 0.0
+        hinv_t = 1.0 / ht[t]
         for s in range(lo[t], hi[t]):
-            r = abs(zt[t] - zs[s])
-            w = vol[s] * 0.5 * (w_m4(r, ht[t]) + w_m4(r, hs[s]))
+            w = vol[s] * _w_sym(abs(zt[t] - zs[s]), hinv_t, 1.0 / hs[s])
             num += w * fs[s]
             den += w
         out[t] = num / den if den > 0.0 else np.nan
@@ -52,9 +69,12 @@ def gather_sum(z, h, first, last, w, lo, hi, out):
     """``out_a = sum_b w_b W(|z_ab|, h_a)``: the ion summation density of eq. (6) (w = m)."""
     for a in prange(first, last):
         acc = 0.0
+        hinv_a = 1.0 / h[a]
         for b in range(lo[a], hi[a]):
-            acc += w[b] * w_m4(abs(z[a] - z[b]), h[a])
-        out[a] = acc
+            q = abs(z[a] - z[b]) * hinv_a
+            if q < SUPPORT:
+                acc += w[b] * m4_shape(q)[0]
+        out[a] = NORM_1D * hinv_a * acc
 
 
 @njit(cache=True, parallel=True, fastmath=FASTMATH)
@@ -79,6 +99,7 @@ def drift_kernel(z, h, m, rho_i, B, v, c, lo, hi, first, last, form, alpha_s, be
         visc = 0.0
         diag = 0.0
         moment = 0.0
+        hinv_a = 1.0 / h[a]
         for b in range(lo[a], hi[a]):
             if b == a:
                 continue
@@ -87,7 +108,7 @@ def drift_kernel(z, h, m, rho_i, B, v, c, lo, hi, first, last, form, alpha_s, be
             if r >= SUPPORT * h[a] and r >= SUPPORT * h[b]:
                 continue
             s = 1.0 if dz > 0.0 else -1.0
-            dw = 0.5 * (dwdr_m4(r, h[a]) + dwdr_m4(r, h[b])) * s
+            dw = _dw_sym(r, hinv_a, 1.0 / h[b]) * s
             vol_b = m[b] / rho_i[b]
             moment -= vol_b * dz * dw
             pi_ab = 0.0
@@ -127,13 +148,14 @@ def induction_kernel(z, h, m, rho_i, B, v, lo, hi, first, last, correct, out):
     for a in prange(first, last):
         acc = 0.0
         moment = 0.0
+        hinv_a = 1.0 / h[a]
         for b in range(lo[a], hi[a]):
             if b == a:
                 continue
             dz = z[a] - z[b]
             r = abs(dz)
             s = 1.0 if dz > 0.0 else -1.0
-            dw = 0.5 * (dwdr_m4(r, h[a]) + dwdr_m4(r, h[b])) * s
+            dw = _dw_sym(r, hinv_a, 1.0 / h[b]) * s
             acc += m[b] / rho_i[b] * (v[a] - v[b]) * dw
             moment -= m[b] / rho_i[b] * dz * dw
         if correct and moment > 0.0:

@@ -12,7 +12,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 _LN10 = np.log(10.0)
 
@@ -60,10 +60,10 @@ class CoolingModel:
                 + np.log(T / self.T_ref) * (self.b1 + 2.0 * self.b2 * x)) / (_LN10 * rho)
 
 
-@njit(cache=True)
+@njit(cache=True, parallel=True)
 def cooling_kernel(rho, T, a0, a1, a2, b0, b1, b2, rho_ref, T_ref, out):
     """``Lambda(rho) (T / T_ref)^beta(rho)`` of every particle (eqs. 21, 29, 30)."""
-    for i in range(rho.shape[0]):
+    for i in prange(rho.shape[0]):
         x = np.log10(rho[i] / rho_ref)
         lam = 10.0 ** (a0 + a1 * x + a2 * x * x)
         beta = b0 + b1 * x + b2 * x * x

@@ -11,7 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 _LAWS = {"seed": 0, "constant": 1, "power": 2}
 
@@ -36,12 +36,15 @@ class IonisationLaw:
         return out
 
 
-@njit(cache=True)
+@njit(cache=True, parallel=True)
 def ion_density(rho, law, eps, eps_prime, C, nu, out):
-    """Fill ``out`` with the equilibrium ion density of eq. (4) or a test law."""
-    for i in range(rho.shape[0]):
+    """Fill ``out`` with the equilibrium ion density of eq. (4) or a test law
+    (eq. 4 as ``eps sqrt(rho) (1 + eps' / (rho^2 sqrt(rho)))``, one square root, no power)."""
+    for i in prange(rho.shape[0]):
         if law == 0:
-            out[i] = eps * np.sqrt(rho[i]) * (1.0 + eps_prime * rho[i] ** -2.5)
+            r = rho[i]
+            sq = np.sqrt(r)
+            out[i] = eps * sq * (1.0 + eps_prime / (r * r * sq))
         elif law == 1:
             out[i] = C
         else:
