@@ -267,10 +267,10 @@ def _density_table(recs) -> list[str]:
         rows.append((fmt_n(r.get("n")), r.get("threads", "-"), f"`{r.get('variant', '-')}`", fmt_ns(ns),
                      fmt_ns(_ns_min(r)), fmt_pairs(r.get("pairs_per_s")), fmt_ratio(r.get("newton_iterations_mean")),
                      fmt_ratio(walks), fmt_ns(ns / walks if ns is not None and walks else None)))
-    return (["One density sweep (h-rho Newton iteration, grad-h, div v). Walks = neighbour "
+    return (["One density sweep (h-rho Halley iteration, grad-h, div v). Walks = neighbour "
              "walks (kernel sums) per particle; ns/walk = ns/particle / walks.", ""]
             + _table(("N", "threads", "variant", "ns/particle (median)", "ns/particle (min)", "pairs/s",
-                      "Newton its", "walks/particle", "ns/walk"), rows))
+                      "h iterations", "walks/particle", "ns/walk"), rows))
 
 
 def _c_walks(results, r: dict):
