@@ -63,8 +63,8 @@ class CoolingModel:
 @njit(cache=True, parallel=True)
 def cooling_kernel(rho, T, a0, a1, a2, b0, b1, b2, rho_ref, T_ref, out):
     """``Lambda(rho) (T / T_ref)^beta(rho)`` of every particle (eqs. 21, 29, 30)."""
+    # as one exponential: ln Lambda + beta ln(T / T_ref), three transcendentals instead of five
     for i in prange(rho.shape[0]):
         x = np.log10(rho[i] / rho_ref)
-        lam = 10.0 ** (a0 + a1 * x + a2 * x * x)
         beta = b0 + b1 * x + b2 * x * x
-        out[i] = lam * (T[i] / T_ref) ** beta
+        out[i] = np.exp(_LN10 * (a0 + a1 * x + a2 * x * x) + beta * np.log(T[i] / T_ref))
