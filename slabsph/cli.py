@@ -124,7 +124,9 @@ def run(config, outdir, overrides, restart, resume_dir, dry_run, quiet):
         return
     if not quiet:
         rate = summary["steps"] / max(summary["wall_s"], 1e-9)
-        click.echo(f"done: t = {summary['t']:.6g} [t] in {summary['steps']} steps, "
+        stages = summary.get("ad_stages") or 0
+        drift = f" (+ {stages} super-step drift stages)" if stages else ""
+        click.echo(f"done: t = {summary['t']:.6g} [t] in {summary['steps']} steps{drift}, "
                    f"{summary['wall_s']:.2f} s ({rate:.0f} steps/s); "
                    f"{len(summary['snapshots'])} snapshots in {summary['outdir']}", err=True)
 
