@@ -74,7 +74,8 @@ def test_local_sweep_completes(local_sweep):
     assert "Traceback" not in proc.stderr
     lines = proc.stderr.strip().splitlines()
     assert "8 members (grid of slab.alpha0 x slab.T0)" in lines[0] and "8 to run" in lines[0]
-    assert "dask local cluster, 2 workers" in lines[1]
+    # (a warning of the host, e.g. a busy port, may come between the header lines)
+    assert any("dask local cluster, 2 workers" in ln for ln in lines[1:4]), lines[:4]
     done_lines = [ln for ln in lines if ln.strip().startswith("[") and "/8]" in ln]
     assert len(done_lines) == N_MEMBERS and all("  done  " in ln for ln in done_lines), lines
     assert lines[-1].startswith("sweep: 8 done, 0 failed, 0 pending"), lines[-1]
