@@ -35,14 +35,27 @@ def _dw_sym(r, hinv_1, hinv_2):
 
 
 @njit(cache=True, parallel=True, fastmath=FASTMATH)
-def symmetric_sum(zt, ht, first, last, zs, hs, ws, lo, hi, out):
-    """``out_t = sum_s w_s W_ts`` (e.g. eq. 3's neutral density at the ions with ``w = m``)."""
+def neutrals_at_targets(zt, ht, first, last, zs, hs, m, vol, v, c, lo, hi, rho_out, v_out, c_out):
+    """The neutral state at the ions, one pass over the ion-neutral pairs:
+    ``rho_out = sum_s m_s W_ts`` (eq. 3's density at the ions) and the Shepard-normalised
+    interpolations ``sum_s V_s f_s W_ts / sum_s V_s W_ts`` of the velocity and sound speed
+    (:func:`shepard_interpolate`; ``V = m / rho``). Targets without sources get NaN."""
     for t in prange(first, last):
-        acc = 0.0
+        rho_t = 0.0
+        num_v = 0.0
+        num_c = 0.0
+        den = 0.0
         hinv_t = 1.0 / ht[t]
         for s in range(lo[t], hi[t]):
-            acc += ws[s] * _w_sym(abs(zt[t] - zs[s]), hinv_t, 1.0 / hs[s])
-        out[t] = acc
+            w = _w_sym(abs(zt[t] - zs[s]), hinv_t, 1.0 / hs[s])
+            rho_t += m[s] * w
+            wv = vol[s] * w
+            num_v += wv * v[s]
+            num_c += wv * c[s]
+            den += wv
+        rho_out[t] = rho_t
+        v_out[t] = num_v / den if den > 0.0 else np.nan
+        c_out[t] = num_c / den if den > 0.0 else np.nan
 
 
 @njit(cache=True, parallel=True, fastmath=FASTMATH)
@@ -79,7 +92,7 @@ def gather_sum(z, h, first, last, w, lo, hi, out):
 
 @njit(cache=True, parallel=True, fastmath=FASTMATH)
 def drift_kernel(z, h, m, rho_i, B, v, c, lo, hi, first, last, form, alpha_s, beta_s, eps,
-                 correct, out_mag, out_visc, out_diag):
+                 correct, with_mag, out_mag, out_visc, out_diag):
     """Ion force per unit ion mass, magnetic and viscous parts; ``v_d = (mag + visc) / (gamma_AD rho_n)``.
 
     ``form`` 10 (default, "density inside the operator"), eq. (10):
@@ -92,6 +105,8 @@ def drift_kernel(z, h, m, rho_i, B, v, c, lo, hi, first, last, form, alpha_s, be
     on a lattice with ``h = 1.2 dz`` the plain M4 gradient is 2.2% too steep.
     ``out_diag`` is ``-d(visc_a)/d(v_a) >= 0``, the self coefficient of the viscous term, for
     its linearised implicit treatment (see :class:`slabsph.physics.twofluid.TwoFluid`).
+    ``with_mag`` false skips the magnetic sum (``out_mag`` is left untouched): the second,
+    viscous pass of the implicit drift needs only the viscous terms.
     """
     with_visc = alpha_s > 0.0 or beta_s > 0.0
     for a in prange(first, last):
@@ -110,7 +125,8 @@ def drift_kernel(z, h, m, rho_i, B, v, c, lo, hi, first, last, form, alpha_s, be
             s = 1.0 if dz > 0.0 else -1.0
             dw = _dw_sym(r, hinv_a, 1.0 / h[b]) * s
             vol_b = m[b] / rho_i[b]
-            moment -= vol_b * dz * dw
+            if with_mag:
+                moment -= vol_b * dz * dw
             pi_ab = 0.0
             dpi_dva = 0.0
             if with_visc:
@@ -122,21 +138,25 @@ def drift_kernel(z, h, m, rho_i, B, v, c, lo, hi, first, last, form, alpha_s, be
                     dpi_dva = (-alpha_s * cbar - 2.0 * beta_s * mu_pos) / rhobar \
                         * hbar * dz / (dz * dz + eps * hbar * hbar)
             if form == 10:
-                mag += vol_b * (B[b] * B[b] - B[a] * B[a]) * dw
+                if with_mag:
+                    mag += vol_b * (B[b] * B[b] - B[a] * B[a]) * dw
                 visc += vol_b * pi_ab * dw
                 diag += vol_b * dpi_dva * dw
             else:
-                mag += vol_b * B[b] * B[a] * dw
+                if with_mag:
+                    mag += vol_b * B[b] * B[a] * dw
                 visc += m[b] * pi_ab * dw
                 diag += m[b] * dpi_dva * dw
         if correct and moment > 0.0:
             mag /= moment
         if form == 10:
-            out_mag[a] = -0.5 * mag / rho_i[a]
+            if with_mag:
+                out_mag[a] = -0.5 * mag / rho_i[a]
             out_visc[a] = -rho_i[a] * visc
             out_diag[a] = rho_i[a] * diag
         else:
-            out_mag[a] = -mag / rho_i[a]
+            if with_mag:
+                out_mag[a] = -mag / rho_i[a]
             out_visc[a] = -visc
             out_diag[a] = diag
 

@@ -149,11 +149,9 @@ class TwoFluid:
         lo, hi = _ranges(ions.z, ions.h_x, zn, hxn)
         m_n = lay_n.extend(neutrals.m)
         vol_n = m_n / lay_n.extend(neutrals.rho)
-        ambipolar.symmetric_sum(ions.z, ions.h_x, 0, ni, zn, hxn, m_n, lo, hi, ions.rho_n)
-        ambipolar.shepard_interpolate(ions.z, ions.h_x, 0, ni, zn, hxn, vol_n,
-                                      lay_n.extend_velocity(neutrals.v), lo, hi, ions.v_n)
-        ambipolar.shepard_interpolate(ions.z, ions.h_x, 0, ni, zn, hxn, vol_n,
-                                      lay_n.extend(neutrals.c), lo, hi, ions.c)
+        ambipolar.neutrals_at_targets(ions.z, ions.h_x, 0, ni, zn, hxn, m_n, vol_n,
+                                      lay_n.extend_velocity(neutrals.v), lay_n.extend(neutrals.c),
+                                      lo, hi, ions.rho_n, ions.v_n, ions.c)
         ions.rho_i[:] = self.law(ions.rho_n)
 
         # -- boundary bands and bared ions (free slab) --------------------------------------
@@ -203,17 +201,17 @@ class TwoFluid:
         diag = np.empty(zi.shape[0])
         ambipolar.drift_kernel(zi, h_ii, m_i, rho_i_e, B_e, zi, c_e, lo_ii, hi_ii, lay_i.first,
                                lay_i.last, prm.drift_form, 0.0, 0.0, prm.softening, prm.gradient_correction,
-                               mag, visc, diag)
+                               True, mag, visc, diag)
         drag = prm.gamma_ad * ions.rho_n
         ions.v_d[:] = mag[real_i] / drag
         if prm.alpha_star > 0.0 or prm.beta_star > 0.0:
             v_rel = ions.v_d if prm.viscosity_on == "drift" else ions.v_n + ions.v_d
             v_pred = lay_i.extend_velocity(v_rel)
-            mag_real = mag[real_i].copy()
+            mag_real = mag[real_i]          # the viscous pass leaves mag untouched
             ambipolar.drift_kernel(zi, h_ii, m_i, rho_i_e, B_e, v_pred, c_e, lo_ii, hi_ii,
                                    lay_i.first, lay_i.last, prm.drift_form, prm.alpha_star,
                                    prm.beta_star, prm.softening, prm.gradient_correction,
-                                   mag, visc, diag)
+                                   False, mag, visc, diag)
             d = diag[real_i]
             ions.v_d[:] = (mag_real + visc[real_i] + d * ions.v_d) / (drag + d)
         if band.any():
