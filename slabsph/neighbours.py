@@ -179,13 +179,16 @@ def number_density_h(zt, zs, first, last, h, eta, tol, max_iter, n_out, n_iter):
     ``first <= t < last`` against sorted sources (which may be the targets themselves).
 
     ``h`` holds initial guesses on entry. Halley's iteration, one walk over the sources per
-    step (as :func:`slabsph.physics.hydro.density_h_kernel`); the last correction, below
-    ``tol h``, is taken. The walk's starting source is found by a search that gallops from
+    step (as :func:`slabsph.physics.hydro.density_h_kernel`). Its error after a correction
+    ``dh`` is O(dh^3), so the iteration stops once ``|dh| < tol^(2/3) h`` and takes that
+    correction: the result is then good to O(tol^2), as a Newton iteration stopped at
+    ``tol`` is, and nothing else depends on the walk's sums (``n_t = eta / h_t``). The walk's starting source is found by a search that gallops from
     the previous target's (targets are handled in sorted chunks). ``n_iter[t]`` is -1 where
     the solve failed.
     """
     n_targets = last - first
     n_chunks = (n_targets + _CHUNK - 1) // _CHUNK
+    accept = tol ** (2.0 / 3.0)
     for c in prange(n_chunks):
         t0 = first + c * _CHUNK
         t1 = min(t0 + _CHUNK, last)
@@ -219,7 +222,7 @@ def number_density_h(zt, zs, first, last, h, eta, tol, max_iter, n_out, n_iter):
                 elif hnew < 0.5 * ht:
                     hnew = 0.5 * ht
                 it += 1
-                if abs(hnew - ht) < tol * ht:
+                if abs(hnew - ht) < accept * ht:
                     ht = hnew
                     ok = True
                     break
