@@ -76,6 +76,10 @@ class SpaceTimeMap:
         self.rows: dict[str, list[np.ndarray]] = {c: [] for c in self.criteria}
 
     def add(self, t: float, z, flags: dict) -> None:
+        """Add the row of time ``t``; a second row at the same time (a step that lands on an
+        output time, then the output itself) is not added."""
+        if self.times and self.times[-1] == float(t):
+            return
         self.times.append(float(t))
         idx = np.clip(np.searchsorted(self.z_edges, z, side="right") - 1, 0, self.z_edges.size - 2)
         nb = self.z_edges.size - 1
