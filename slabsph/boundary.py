@@ -130,7 +130,7 @@ def _wrap_periodic(z, zmin, zmax):
         x = z[i]
         if x < zmin or x >= zmax:
             x -= length * np.floor((x - zmin) / length)
-            z[i] = min(max(x, zmin), zmax - length * 1e-16)   # round-off at the edges
+            z[i] = zmin if x >= zmax else x     # x just below zmin can round up to zmax
 
 
 @dataclass(frozen=True)

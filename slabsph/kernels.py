@@ -24,21 +24,13 @@ FASTMATH = {"reassoc", "contract", "nsz", "arcp"}
 
 
 @njit(cache=True, inline="always")
-def m4_shape(q):
-    """Unnormalised ``(w(q), dw/dq)`` for ``0 <= q < 2`` (the callers stop at ``q >= 2``):
-    ``W = NORM_1D w / h``, ``dW/dr = NORM_1D w' / h^2``, ``dW/dh = -NORM_1D (w + q w') / h^2``.
-    The pair loops evaluate the polynomial once per pair and apply the powers of ``1/h``
-    once per sum. (A branch-free form, ``(2-q)_+^3/4 - (1-q)_+^3``, measured slower.)"""
-    if q < 1.0:
-        return 1.0 - q * q * (1.5 - 0.75 * q), q * (2.25 * q - 3.0)
-    t = 2.0 - q
-    return 0.25 * t * t * t, -0.75 * t * t
-
-
-@njit(cache=True, inline="always")
 def m4_shape2(q):
-    """``(w, w', w'')`` of :func:`m4_shape` for ``0 <= q < 2`` (the h-solve's Halley step
-    needs ``d^2 W / dh^2 = NORM_1D (2 w + 4 q w' + q^2 w'') / h^3``)."""
+    """Unnormalised ``(w, w', w'')`` for ``0 <= q < 2`` (the callers stop at ``q >= 2``):
+    ``W = NORM_1D w / h``, ``dW/dr = NORM_1D w' / h^2``, ``dW/dh = -NORM_1D (w + q w') / h^2``
+    and ``d^2 W / dh^2 = NORM_1D (2 w + 4 q w' + q^2 w'') / h^3``. The one place of the
+    polynomials: the pair loops evaluate them once per pair and apply the powers of ``1/h``
+    once per sum (unused values are optimised away). A branch-free form,
+    ``(2-q)_+^3/4 - (1-q)_+^3``, measured slower."""
     if q < 1.0:
         return 1.0 - q * q * (1.5 - 0.75 * q), q * (2.25 * q - 3.0), 4.5 * q - 3.0
     t = 2.0 - q
@@ -46,58 +38,45 @@ def m4_shape2(q):
 
 
 @njit(cache=True, inline="always")
+def m4_shape(q):
+    """``(w, w')`` of :func:`m4_shape2`, ``0 <= q < 2``."""
+    w, dw, _ = m4_shape2(q)
+    return w, dw
+
+
+@njit(cache=True, inline="always")
 def m4_dshape(q):
-    """Unnormalised ``dw/dq`` for any ``q >= 0`` (zero from ``q = 2``)."""
-    if q < 1.0:
-        return q * (2.25 * q - 3.0)
-    if q < 2.0:
-        t = 2.0 - q
-        return -0.75 * t * t
-    return 0.0
+    """Unnormalised ``w'(q)`` for any ``q >= 0`` (zero from ``q = 2``)."""
+    return m4_shape2(q)[1] if q < SUPPORT else 0.0
+
+
+@njit(cache=True, inline="always")
+def m4_h_terms(q):
+    """The per-neighbour terms of the h-solves, from :func:`m4_shape2`:
+    ``(w, w + q w', 2 w + 4 q w' + q^2 w'', w', 2 w' + q w'')``, i.e. ``W``, ``-h dW/dh``,
+    ``h^2 d^2W/dh^2``, ``h dW/dr`` and ``-h^2 d(dW/dr)/dh`` in units of ``NORM_1D / h``."""
+    w, dw, d2w = m4_shape2(q)
+    return w, w + q * dw, 2.0 * w + q * (4.0 * dw + q * d2w), dw, 2.0 * dw + q * d2w
 
 
 @njit(cache=True, inline="always")
 def w_m4(r, h):
     """Kernel value ``W(r, h)``."""
     q = r / h
-    if q < 1.0:
-        w = 1.0 - 1.5 * q * q + 0.75 * q * q * q
-    elif q < 2.0:
-        t = 2.0 - q
-        w = 0.25 * t * t * t
-    else:
-        return 0.0
-    return NORM_1D / h * w
+    return NORM_1D / h * m4_shape(q)[0] if q < SUPPORT else 0.0
 
 
 @njit(cache=True, inline="always")
 def dwdr_m4(r, h):
     """Radial derivative ``dW/dr (r, h)`` (<= 0). Multiply by ``sign(z_i - z_j)`` for ``dW_ij/dz_i``."""
-    q = r / h
-    if q < 1.0:
-        dw = -3.0 * q + 2.25 * q * q
-    elif q < 2.0:
-        t = 2.0 - q
-        dw = -0.75 * t * t
-    else:
-        return 0.0
-    return NORM_1D / (h * h) * dw
+    return NORM_1D / (h * h) * m4_dshape(r / h)
 
 
 @njit(cache=True, inline="always")
 def dwdh_m4(r, h):
     """Derivative with respect to the smoothing length, ``dW/dh = -(W + r dW/dr) / h`` in 1D."""
     q = r / h
-    if q < 1.0:
-        w = 1.0 - 1.5 * q * q + 0.75 * q * q * q
-        dw = -3.0 * q + 2.25 * q * q
-    elif q < 2.0:
-        t = 2.0 - q
-        w = 0.25 * t * t * t
-        dw = -0.75 * t * t
-    else:
-        return 0.0
-    return -NORM_1D / (h * h) * (w + q * dw)
+    return -NORM_1D / (h * h) * m4_h_terms(q)[1] if q < SUPPORT else 0.0
 
 
 @njit(cache=True)

@@ -20,7 +20,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
-from .kernels import FASTMATH, NORM_1D, SUPPORT, m4_shape2
+from .kernels import FASTMATH, NORM_1D, SUPPORT, m4_h_terms
 
 
 #: Targets per parallel chunk of :func:`pair_ranges` (each chunk walks its targets in order).
@@ -156,19 +156,19 @@ def _number_sums(zt_, zs, start, hinv):
         q = (zt_ - zs[np.uintp(j)]) * hinv
         if not q < SUPPORT:
             break
-        w, dw, d2w = m4_shape2(q)
+        w, wh, whh, _, _ = m4_h_terms(q)
         s_w += w
-        s_h += w + q * dw
-        s_hh += 2.0 * w + q * (4.0 * dw + q * d2w)
+        s_h += wh
+        s_hh += whh
     j = start
     while j < ns:
         q = (zs[np.uintp(j)] - zt_) * hinv
         if not q < SUPPORT:
             break
-        w, dw, d2w = m4_shape2(q)
+        w, wh, whh, _, _ = m4_h_terms(q)
         s_w += w
-        s_h += w + q * dw
-        s_hh += 2.0 * w + q * (4.0 * dw + q * d2w)
+        s_h += wh
+        s_hh += whh
         j += 1
     return s_w, s_h, s_hh
 

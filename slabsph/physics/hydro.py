@@ -25,7 +25,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
-from ..kernels import FASTMATH, NORM_1D, SUPPORT, m4_dshape, m4_shape2
+from ..kernels import FASTMATH, NORM_1D, SUPPORT, m4_dshape, m4_h_terms
 
 
 @njit(cache=True, inline="always", fastmath=FASTMATH)
@@ -58,14 +58,14 @@ def _density_sums(i, z, m, v, hinv):
         q = (zi - z[ju]) * hinv
         if not q < SUPPORT:
             break
-        w, dw, d2w = m4_shape2(q)
+        w, wh, whh, dw, dwh = m4_h_terms(q)
         mj = m[ju]
         s_w += mj * w
-        s_h += mj * (w + q * dw)
-        s_hh += mj * (2.0 * w + q * (4.0 * dw + q * d2w))
+        s_h += mj * wh
+        s_hh += mj * whh
         mv = mj * (vi - v[ju])                 # sign(z_ij) = +1
         s_v += mv * dw
-        s_vh += mv * (2.0 * dw + q * d2w)
+        s_vh += mv * dwh
     j = i + 1
     n = z.shape[0]
     while j < n:
@@ -73,14 +73,14 @@ def _density_sums(i, z, m, v, hinv):
         q = (z[ju] - zi) * hinv
         if not q < SUPPORT:
             break
-        w, dw, d2w = m4_shape2(q)
+        w, wh, whh, dw, dwh = m4_h_terms(q)
         mj = m[ju]
         s_w += mj * w
-        s_h += mj * (w + q * dw)
-        s_hh += mj * (2.0 * w + q * (4.0 * dw + q * d2w))
+        s_h += mj * wh
+        s_hh += mj * whh
         mv = mj * (vi - v[ju])                 # sign(z_ij) = -1
         s_v -= mv * dw
-        s_vh -= mv * (2.0 * dw + q * d2w)
+        s_vh -= mv * dwh
         j += 1
     return s_w, s_h, s_hh, s_v, s_vh
 

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from slabsph.kernels import dwdh_m4, dwdr_m4, kernel_values, w_m4
+from slabsph.kernels import NORM_1D, m4_h_terms, dwdh_m4, dwdr_m4, kernel_values, w_m4
 
 #: Gauss-Legendre on each polynomial piece is exact for the cubic spline; round-off only.
 MOMENT_TOL = 1e-10
@@ -51,6 +51,20 @@ def test_derivatives_match_finite_differences():
         fd_h = (w_m4(r, h + 1e-6) - w_m4(r, h - 1e-6)) / 2e-6
         assert abs(dwdr_m4(r, h) - fd_r) < 1e-7, f"dW/dr at r={r}: {dwdr_m4(r, h)} vs {fd_r}"
         assert abs(dwdh_m4(r, h) - fd_h) < 1e-7, f"dW/dh at r={r}: {dwdh_m4(r, h)} vs {fd_h}"
+
+
+def test_h_solve_terms_match_finite_differences():
+    """The second h-derivatives used by the Halley h-solves (``m4_h_terms``):
+    ``d^2W/dh^2 = NORM (2w + 4q w' + q^2 w'') / h^3`` and
+    ``d(dW/dr)/dh = -NORM (2w' + q w'') / h^3``, against central differences of W and dW/dr."""
+    h, e = 0.8, 1e-5
+    # 36 points miss q = 1, where w''' jumps (a difference across it is first order in e)
+    for r in np.linspace(0.01, 1.99, 36) * h:
+        _, _, whh, _, dwh = m4_h_terms(r / h)
+        d2 = (w_m4(r, h + e) - 2.0 * w_m4(r, h) + w_m4(r, h - e)) / e**2
+        d_grad = (dwdr_m4(r, h + e) - dwdr_m4(r, h - e)) / (2 * e)
+        assert abs(NORM_1D * whh / h**3 - d2) < 1e-4, f"d2W/dh2 at r={r}: {NORM_1D * whh / h**3} vs {d2}"
+        assert abs(-NORM_1D * dwh / h**3 - d_grad) < 1e-6, f"d(dW/dr)/dh at r={r}"
 
 
 def test_support_and_continuity():
