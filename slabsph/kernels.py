@@ -24,39 +24,70 @@ FASTMATH = {"reassoc", "contract", "nsz", "arcp"}
 
 
 @njit(cache=True, inline="always")
-def m4_shape2(q):
-    """Unnormalised ``(w, w', w'')`` for ``0 <= q < 2`` (the callers stop at ``q >= 2``):
-    ``W = NORM_1D w / h``, ``dW/dr = NORM_1D w' / h^2``, ``dW/dh = -NORM_1D (w + q w') / h^2``
-    and ``d^2 W / dh^2 = NORM_1D (2 w + 4 q w' + q^2 w'') / h^3``. The one place of the
-    polynomials: the pair loops evaluate them once per pair and apply the powers of ``1/h``
-    once per sum (unused values are optimised away). A branch-free form,
+def m4_shape3(q):
+    r"""Unnormalised ``(w, w', w'', w''')`` for ``0 <= q < 2`` (the callers stop at
+    ``q >= 2``): ``W = NORM_1D w / h``, ``dW/dr = NORM_1D w' / h^2``,
+    ``dW/dh = -NORM_1D (w + q w') / h^2``, and so on (:func:`m4_h_terms`). The one place of
+    the polynomials: the pair loops evaluate them once per pair and apply the powers of
+    ``1/h`` once per sum (unused values are optimised away). A branch-free form,
     ``(2-q)_+^3/4 - (1-q)_+^3``, measured slower."""
     if q < 1.0:
-        return 1.0 - q * q * (1.5 - 0.75 * q), q * (2.25 * q - 3.0), 4.5 * q - 3.0
+        return 1.0 - q * q * (1.5 - 0.75 * q), q * (2.25 * q - 3.0), 4.5 * q - 3.0, 4.5
     t = 2.0 - q
-    return 0.25 * t * t * t, -0.75 * t * t, 1.5 * t
+    return 0.25 * t * t * t, -0.75 * t * t, 1.5 * t, -1.5
+
+
+@njit(cache=True, inline="always")
+def m4_shape2(q):
+    """``(w, w', w'')`` of :func:`m4_shape3`, ``0 <= q < 2``."""
+    w, dw, d2w, _ = m4_shape3(q)
+    return w, dw, d2w
 
 
 @njit(cache=True, inline="always")
 def m4_shape(q):
-    """``(w, w')`` of :func:`m4_shape2`, ``0 <= q < 2``."""
-    w, dw, _ = m4_shape2(q)
+    """``(w, w')`` of :func:`m4_shape3`, ``0 <= q < 2``."""
+    w, dw, _, _ = m4_shape3(q)
     return w, dw
 
 
 @njit(cache=True, inline="always")
 def m4_dshape(q):
     """Unnormalised ``w'(q)`` for any ``q >= 0`` (zero from ``q = 2``)."""
-    return m4_shape2(q)[1] if q < SUPPORT else 0.0
+    return m4_shape3(q)[1] if q < SUPPORT else 0.0
+
+
+@njit(cache=True, inline="always")
+def m4_h_moments(q):
+    """Per-neighbour moments ``(w, q w', q^2 w'', q^3 w''', w', q w'', q^2 w''')`` of
+    :func:`m4_shape3`, ``0 <= q < 2``. The h-derivatives of kernel sums are fixed linear
+    combinations of them (:func:`h_terms_from_moments`), so the pair loops sum the moments,
+    which costs fewer operations per pair, and combine the sums once per particle."""
+    w, dw, d2w, d3w = m4_shape3(q)
+    qd2w = q * d2w
+    qqd3w = q * q * d3w
+    return w, q * dw, q * qd2w, q * qqd3w, dw, qd2w, qqd3w
+
+
+@njit(cache=True, inline="always")
+def h_terms_from_moments(a0, a1, a2, a3, b0, b1, b2):
+    r"""The h-derivative terms from the moments of :func:`m4_h_moments` (or their sums), in
+    units of ``NORM_1D / h`` (``D = h d/dh``):
+
+    * ``w`` (``W``), ``w + q w'`` (``-D W``), ``2 w + 4 q w' + q^2 w''`` (``h^2 W_hh``),
+      ``6 w + 18 q w' + 9 q^2 w'' + q^3 w'''`` (``-h^3 W_hhh``);
+    * ``w'`` (``h dW/dr``), ``2 w' + q w''`` (``-h^2 (dW/dr)_h``),
+      ``6 w' + 6 q w'' + q^2 w'''`` (``h^3 (dW/dr)_hh``).
+    """
+    return (a0, a0 + a1, 2.0 * a0 + 4.0 * a1 + a2, 6.0 * a0 + 18.0 * a1 + 9.0 * a2 + a3,
+            b0, 2.0 * b0 + b1, 6.0 * (b0 + b1) + b2)
 
 
 @njit(cache=True, inline="always")
 def m4_h_terms(q):
-    """The per-neighbour terms of the h-solves, from :func:`m4_shape2`:
-    ``(w, w + q w', 2 w + 4 q w' + q^2 w'', w', 2 w' + q w'')``, i.e. ``W``, ``-h dW/dh``,
-    ``h^2 d^2W/dh^2``, ``h dW/dr`` and ``-h^2 d(dW/dr)/dh`` in units of ``NORM_1D / h``."""
-    w, dw, d2w = m4_shape2(q)
-    return w, w + q * dw, 2.0 * w + q * (4.0 * dw + q * d2w), dw, 2.0 * dw + q * d2w
+    """The h-derivative terms of :func:`h_terms_from_moments` of one neighbour at ``q``."""
+    a0, a1, a2, a3, b0, b1, b2 = m4_h_moments(q)
+    return h_terms_from_moments(a0, a1, a2, a3, b0, b1, b2)
 
 
 @njit(cache=True, inline="always")

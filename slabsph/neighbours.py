@@ -156,7 +156,7 @@ def _number_sums(zt_, zs, start, hinv):
         q = (zt_ - zs[np.uintp(j)]) * hinv
         if not q < SUPPORT:
             break
-        w, wh, whh, _, _ = m4_h_terms(q)
+        w, wh, whh, _, _, _, _ = m4_h_terms(q)
         s_w += w
         s_h += wh
         s_hh += whh
@@ -165,7 +165,7 @@ def _number_sums(zt_, zs, start, hinv):
         q = (zs[np.uintp(j)] - zt_) * hinv
         if not q < SUPPORT:
             break
-        w, wh, whh, _, _ = m4_h_terms(q)
+        w, wh, whh, _, _, _, _ = m4_h_terms(q)
         s_w += w
         s_h += wh
         s_hh += whh

@@ -6,6 +6,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from . import arrays
+
 #: Per-particle arrays of the neutral species: the evolved state first, then what
 #: the derivative evaluation fills in. All are kept in the same (z-sorted) order.
 NEUTRAL_FIELDS = (
@@ -45,7 +47,7 @@ class ParticleSet:
 
     def __init__(self, n: int):
         for name in self.fields:
-            setattr(self, name, np.zeros(n, dtype=_INT_FIELDS.get(name, np.float64)))
+            setattr(self, name, arrays.zeros(n, dtype=_INT_FIELDS.get(name, np.float64)))
 
     @classmethod
     def from_arrays(cls, **arrays) -> "ParticleSet":
@@ -62,9 +64,11 @@ class ParticleSet:
         return self.z.shape[0]
 
     def permute(self, order: np.ndarray) -> None:
-        """Reorder every array by ``order`` (e.g. to keep the particles sorted by z)."""
+        """Reorder every array by ``order`` (e.g. to keep the particles sorted by z), in place
+        (the arrays keep their staggered addresses, :mod:`slabsph.arrays`)."""
         for name in self.fields:
-            setattr(self, name, np.ascontiguousarray(getattr(self, name)[order]))
+            a = getattr(self, name)
+            a[:] = a[order]
 
     def sort_by_position(self) -> None:
         """Sort by z; nearly sorted input costs O(N) with the stable (Timsort) sort."""
@@ -74,7 +78,7 @@ class ParticleSet:
     def copy(self) -> "ParticleSet":
         new = type(self).__new__(type(self))
         for name in self.fields:
-            setattr(new, name, getattr(self, name).copy())
+            setattr(new, name, arrays.copy(getattr(self, name)))
         return new
 
 

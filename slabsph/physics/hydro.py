@@ -2,10 +2,11 @@
 
 The inputs are *extended*: the real particles, sorted by ``z``, occupy ``[first, last)``
 and ghost copies (periodic images or mirror images, built by :mod:`slabsph.boundary`)
-sit on either side; outputs are indexed by real particle. Kernels loop over the real
-particles and walk outward over their neighbours in the sorted array (no neighbour
-lists); every particle gathers its own sums, so the ``prange`` loops have no write
-conflicts and give the same answer on any number of threads. The hot loops use
+sit on either side. Kernels walk outward from each particle over its neighbours in the
+sorted array (no neighbour lists). The density solve gathers each particle's own sums; the force sweep evaluates each
+pair once and adds it to both particles, in fixed chunks whose contributions across a chunk
+end are merged afterwards. Neither has write conflicts in its ``prange`` loop, and both give
+the same answer on any number of threads. The hot loops use
 :data:`slabsph.kernels.FASTMATH` (reassociation and FMA contraction, NaN-safe).
 
 Equations (SPEC section 3; paper section II):
@@ -25,32 +26,30 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
-from ..kernels import FASTMATH, NORM_1D, SUPPORT, m4_dshape, m4_h_terms
+from ..kernels import FASTMATH, NORM_1D, SUPPORT, h_terms_from_moments, m4_dshape, m4_h_moments
 
 
 @njit(cache=True, inline="always", fastmath=FASTMATH)
 def _density_sums(i, z, m, v, hinv):
-    """Unnormalised gather sums of particle ``i`` at smoothing length ``1 / hinv``, one walk:
+    r"""Unnormalised gather sums of particle ``i`` at smoothing length ``h = 1 / hinv``, one
+    walk: the terms of :func:`slabsph.kernels.h_terms_from_moments` (``q = |z_ij| hinv``),
 
-    ``s_w = sum_j m_j w(q)``, ``s_h = sum_j m_j (w + q w')``,
-    ``s_hh = sum_j m_j (2 w + 4 q w' + q^2 w'')`` and
-    ``s_v = sum_j m_j v_ij w'(q) sign(z_ij)`` and
-    ``s_vh = sum_j m_j v_ij (2 w' + q w'') sign(z_ij)``, ``q = |z_ij| hinv``, so that
-    ``rho = NORM s_w / h``, ``d rho / dh = -NORM s_h / h^2``,
-    ``d^2 rho / dh^2 = NORM s_hh / h^3``, ``S = sum_j m_j v_ij dW_ij/dz_i = NORM s_v / h^2``
-    and ``dS/dh = -NORM s_vh / h^3``.
+    ``s_w = sum_j m_j w``, ``s_h = sum_j m_j (w + q w')``, ``s_hh = sum_j m_j (2 w + ...)``,
+    ``s_hhh = sum_j m_j (6 w + ...)``, and with ``m_j v_ij sign(z_ij)`` in place of ``m_j``,
+    ``s_v`` (of ``w'``), ``s_vh`` (``2 w' + q w''``), ``s_vhh`` (``6 w' + ...``), so that
+    ``rho = NORM s_w / h``, ``rho' = -NORM s_h / h^2``, ``rho'' = NORM s_hh / h^3``,
+    ``rho''' = -NORM s_hhh / h^4`` (primes: d/dh), and ``S = sum_j m_j v_ij dW_ij/dz_i =
+    NORM s_v / h^2``, ``S' = -NORM s_vh / h^3``, ``S'' = NORM s_vhh / h^4``.
 
-    Walks outward from ``i`` (left neighbours, then right) while ``q < 2``; indices are
-    cast to ``np.uintp`` (never negative), which spares Numba's wraparound checks.
+    Walks outward from ``i`` (left neighbours, then right) while ``q < 2``, summing the
+    moments of :func:`slabsph.kernels.m4_h_moments`; indices are cast to ``np.uintp``
+    (never negative), which spares Numba's wraparound checks.
     """
     iu = np.uintp(i)
     zi = z[iu]
     vi = v[iu]
-    s_w = m[iu]            # w(0) = 1
-    s_h = m[iu]            # w(0) + 0 w'(0)
-    s_hh = 2.0 * m[iu]     # 2 w(0)
-    s_v = 0.0
-    s_vh = 0.0
+    a0 = m[iu]             # w(0) = 1; the self term has no other moment
+    a1 = a2 = a3 = b0 = b1 = b2 = 0.0
     j = i
     while j > 0:
         j -= 1
@@ -58,14 +57,16 @@ def _density_sums(i, z, m, v, hinv):
         q = (zi - z[ju]) * hinv
         if not q < SUPPORT:
             break
-        w, wh, whh, dw, dwh = m4_h_terms(q)
+        w, qdw, qqd2w, qqqd3w, dw, qd2w, qqd3w = m4_h_moments(q)
         mj = m[ju]
-        s_w += mj * w
-        s_h += mj * wh
-        s_hh += mj * whh
+        a0 += mj * w
+        a1 += mj * qdw
+        a2 += mj * qqd2w
+        a3 += mj * qqqd3w
         mv = mj * (vi - v[ju])                 # sign(z_ij) = +1
-        s_v += mv * dw
-        s_vh += mv * dwh
+        b0 += mv * dw
+        b1 += mv * qd2w
+        b2 += mv * qqd3w
     j = i + 1
     n = z.shape[0]
     while j < n:
@@ -73,23 +74,25 @@ def _density_sums(i, z, m, v, hinv):
         q = (z[ju] - zi) * hinv
         if not q < SUPPORT:
             break
-        w, wh, whh, dw, dwh = m4_h_terms(q)
+        w, qdw, qqd2w, qqqd3w, dw, qd2w, qqd3w = m4_h_moments(q)
         mj = m[ju]
-        s_w += mj * w
-        s_h += mj * wh
-        s_hh += mj * whh
+        a0 += mj * w
+        a1 += mj * qdw
+        a2 += mj * qqd2w
+        a3 += mj * qqqd3w
         mv = mj * (vi - v[ju])                 # sign(z_ij) = -1
-        s_v -= mv * dw
-        s_vh -= mv * dwh
+        b0 -= mv * dw
+        b1 -= mv * qd2w
+        b2 -= mv * qqd3w
         j += 1
-    return s_w, s_h, s_hh, s_v, s_vh
+    return h_terms_from_moments(a0, a1, a2, a3, b0, b1, b2)
 
 
 @njit(cache=True)
 def density_at(i, z, m, v, h):
     """``(rho_i, d rho_i / dh, sum_j m_j v_ij dW_ij/dz_i)`` of particle ``i`` at fixed ``h``."""
     hinv = 1.0 / h
-    s_w, s_h, _, s_v, _ = _density_sums(i, z, m, v, hinv)
+    s_w, s_h, _, _, s_v, _, _ = _density_sums(i, z, m, v, hinv)
     return NORM_1D * hinv * s_w, -NORM_1D * hinv * hinv * s_h, NORM_1D * hinv * hinv * s_v
 
 
@@ -105,12 +108,16 @@ def density_h_kernel(z, m, v, first, last, eta, tol, max_iter, h, rho, omega, di
     convergence; ``f, f', f''`` all come from one walk over the neighbours), which also
     gives the grad-h factor ``omega = 1 + (h / rho) d rho / dh`` and the velocity divergence
     ``divv_i = -(1/(Omega_i rho_i)) sum_j m_j v_ij dW_ij(h_i)/dz_i`` (continuity eq. 15).
-    It stops at the first ``h`` whose correction is below ``tol h``, takes that correction,
-    and carries the sums to the corrected ``h`` to first order with the derivatives of the
-    same walk (a re-summation would change them by O(correction^2), i.e. round-off): from
-    the previous step's ``h`` advanced with ``div v`` that is one or two walks. ``n_iter`` counts the walks (-1: no convergence); returns the number of
-    particles that failed.
+
+    A walk at ``h`` whose Halley correction ``s`` is below ``(tol/8)^(1/3) h`` is the last:
+    the corrected ``h + s`` is then within ``O(s^3)`` of the root, and ``rho``, ``rho'`` and
+    ``S`` are carried from ``h`` to ``h + s`` by their Taylor series to ``s^2`` (with
+    ``rho'''`` and ``S''`` of the same walk), again within ``O(s^3)``. Measured at that
+    bound (Sod, jittered box): h and rho within ``tol / 20``, omega and div v within ``tol``.
+    From the previous step's ``h`` advanced with ``div v`` that is one walk, rarely two. ``n_iter`` counts the
+    walks (-1: no convergence); returns the number of particles that failed.
     """
+    accept = 0.5 * tol ** (1.0 / 3.0)
     failed = 0
     for i in prange(first, last):
         k = i - first
@@ -118,11 +125,11 @@ def density_h_kernel(z, m, v, first, last, eta, tol, max_iter, h, rho, omega, di
         mi = m[i]
         it = 0
         converged = False
-        rho_s = drho_dh = d2rho = s_v = s_vh = step = 0.0
+        s_w = s_h = s_hh = s_hhh = s_v = s_vh = s_vhh = step = 0.0
         hinv = 1.0 / hi
         while it < max_iter:
             hinv = 1.0 / hi
-            s_w, s_h, s_hh, s_v, s_vh = _density_sums(i, z, m, v, hinv)
+            s_w, s_h, s_hh, s_hhh, s_v, s_vh, s_vhh = _density_sums(i, z, m, v, hinv)
             rho_s = NORM_1D * hinv * s_w
             drho_dh = -NORM_1D * hinv * hinv * s_h
             d2rho = NORM_1D * hinv * hinv * hinv * s_hh
@@ -144,23 +151,27 @@ def density_h_kernel(z, m, v, first, last, eta, tol, max_iter, h, rho, omega, di
             elif hnew < 0.5 * hi:
                 hnew = 0.5 * hi
             step = hnew - hi
-            if abs(step) < tol * hi:
+            if abs(step) < accept * hi:
                 converged = True
                 break
             hi = hnew
         if not converged:
             failed += 1
             step = 0.0
-        # The last correction is below tol h: take it, and carry the sums from the walk's h
-        # to the new one to first order (their error is then O(step^2), round-off).
-        rho_new = rho_s + drho_dh * step
-        om = 1.0 + (hi + step) / rho_new * (drho_dh + d2rho * step)
-        s_div = NORM_1D * hinv * hinv * (s_v - hinv * s_vh * step)
-        h[k] = hi + step
+        # Taylor series in x = step / h of the walk's sums, to x^2 (errors O(x^3), see above)
+        x = step * hinv
+        c1 = NORM_1D * hinv
+        rho_new = c1 * (s_w - x * (s_h - 0.5 * x * s_hh))
+        drho_new = -c1 * hinv * (s_h - x * (s_hh - 0.5 * x * s_hhh))
+        s_div = c1 * hinv * (s_v - x * (s_vh - 0.5 * x * s_vhh))
+        h_new = hi + step
+        om_rho = rho_new + h_new * drho_new          # Omega rho, one division for both:
+        inv = 1.0 / (om_rho * rho_new)
+        h[k] = h_new
         rho[k] = rho_new
-        omega[k] = om
+        omega[k] = om_rho * om_rho * inv
         n_iter[k] = it if converged else -1
-        divv[k] = -s_div / (om * rho_new)
+        divv[k] = -s_div * rho_new * inv
     return failed
 
 
@@ -180,88 +191,123 @@ def monaghan_pi(dz, dv, hbar, cbar, rhobar, alpha, beta, eps):
     """Monaghan artificial viscosity, eqs. (8)-(9): returns (Pi_ij, mu_ij); 0 if receding.
 
     Written without a branch on approach/recession (``min(v_ij z_ij, 0)``): in noisy flows
-    its sign is random and a branch would mispredict half the time.
+    its sign is random and a branch would mispredict half the time. One division per pair:
+    ``Pi = (mu / rhobar) (-alpha cbar + beta mu)`` with ``mu / rhobar`` from one reciprocal.
     """
     vr = min(dv * dz, 0.0)
-    mu = hbar * vr / (dz * dz + eps * hbar * hbar)       # <= 0
-    return (-alpha * cbar * mu + beta * mu * mu) / rhobar, -mu
+    mu_over_rho = hbar * vr / ((dz * dz + eps * hbar * hbar) * rhobar)     # <= 0
+    mu = mu_over_rho * rhobar
+    return mu_over_rho * (beta * mu - alpha * cbar), -mu
 
 
-@njit(cache=True, inline="always", fastmath=FASTMATH)
-def _force_pair(i, ju, s, r, hinv_i, z, v, m, h, hinv, rho, c, alpha, p_force_term,
-                beta_over_alpha, eps, pti, pgi):
-    """Terms of neighbour ``ju`` in particle ``i``'s sums: ``(acc, du/dt, mu)``;
-    ``s = sign(z_i - z_j)``, ``r = |z_i - z_j|``."""
-    hinv_j = hinv[ju]
-    qi = r * hinv_i
-    qj = r * hinv_j
-    if qi >= SUPPORT and qj >= SUPPORT:
-        return 0.0, 0.0, 0.0
-    fi = NORM_1D * hinv_i * hinv_i * m4_dshape(qi)
-    fj = NORM_1D * hinv_j * hinv_j * m4_dshape(qj)
-    dv = v[i] - v[ju]
-    alpha_ij = 0.5 * (alpha[i] + alpha[ju])
-    visc, mu = monaghan_pi(s * r, dv, 0.5 * (h[i] + h[ju]), 0.5 * (c[i] + c[ju]),
-                           0.5 * (rho[i] + rho[ju]), alpha_ij, beta_over_alpha * alpha_ij, eps)
-    fbar = 0.5 * (fi + fj)
-    mj = m[ju]
-    return (-mj * s * (pti * fi + p_force_term[ju] * fj + visc * fbar),
-            mj * s * dv * (pgi * fi + 0.5 * visc * fbar), mu)
+#: Particles per chunk of the pair sweep of :func:`force_kernel`; fixed, so that the order of
+#: every sum, and hence the result, is the same on any number of threads.
+FORCE_CHUNK = 512
 
 
 @njit(cache=True, parallel=True, fastmath=FASTMATH)
-def force_kernel(z, v, m, h, hinv, rho, c, alpha, p_force_term, p_gas_term, right_reach,
-                 left_reach, beta_over_alpha, eps, first, last, acc, dudt, mu_max):
+def force_kernel(z, v, m, h, hinv, rho, c, alpha, p_force_term, p_gas_term, left_reach,
+                 beta_over_alpha, eps, last, acc, dudt, mu_max, spill):
     """Pressure + viscous acceleration (eq. 12) and adiabatic + viscous du/dt of each particle.
 
-    Extended inputs (ghosts included; real particles in ``[first, last)``):
+    Extended inputs (ghosts included, sorted; the real particles end at ``last``):
     ``p_force_term = (p + B^2/2 - P_ext) / (Omega rho^2)`` pushes (gas + magnetic, minus a
     constant external pressure at a free surface); ``p_gas_term = p / (Omega rho^2)`` enters
-    the first law; ``hinv = 1 / h``. Each particle gathers its own sums (no write
-    conflicts, the same result on any number of threads), walking outward until neither
-    its own support nor any farther particle's (``right_reach``/``left_reach`` of
-    :func:`slabsph.neighbours.support_reach`) reaches it, so every pair with ``|z_ij| < 2 max(h_i, h_j)``
-    is seen. Outputs are indexed by real particle (``i - first``).
+    the first law; ``hinv = 1 / h``. Outputs are extended too (``acc``, ``dudt``,
+    ``mu_max``; only the real particles' entries are complete).
+
+    Each pair is evaluated once: particle ``i`` walks right until neither its support nor
+    any farther particle's (``left_reach`` of :func:`slabsph.neighbours.support_reach`)
+    reaches it, so every pair with ``|z_ij| < 2 max(h_i, h_j)`` is seen, and adds the
+    antisymmetric pair force and each side's du/dt to both particles. The sweep runs over
+    fixed chunks of :data:`FORCE_CHUNK` particles in parallel; a chunk's contributions to
+    particles beyond its end go to its row of ``spill`` (3, chunks, width), added after the
+    parallel loop in chunk order, so no two threads write one element and the sums' order
+    does not depend on the thread count. Returns the spill width the sweep needed: if it
+    exceeds ``spill.shape[2]`` the outputs are incomplete and the call must be repeated with
+    a wider ``spill``.
     """
     n = z.shape[0]
-    for i in prange(first, last):
-        iu = np.uintp(i)
-        zi = z[iu]
-        hinv_i = hinv[iu]
-        radius = SUPPORT * h[iu]
-        pti = p_force_term[iu]
-        pgi = p_gas_term[iu]
-        a = 0.0
-        du = 0.0
-        mumax = 0.0
-        j = i
-        while j > 0:
-            j -= 1
-            ju = np.uintp(j)
-            r = zi - z[ju]
-            if r >= radius and right_reach[ju] <= zi:
-                break
-            da, ddu, mu = _force_pair(iu, ju, 1.0, r, hinv_i, z, v, m, h, hinv, rho, c, alpha,
-                                      p_force_term, beta_over_alpha, eps, pti, pgi)
-            a += da
-            du += ddu
-            mumax = max(mumax, mu)
-        j = i + 1
-        while j < n:
-            ju = np.uintp(j)
-            r = z[ju] - zi
-            if r >= radius and left_reach[ju] >= zi:
-                break
-            da, ddu, mu = _force_pair(iu, ju, -1.0, r, hinv_i, z, v, m, h, hinv, rho, c, alpha,
-                                      p_force_term, beta_over_alpha, eps, pti, pgi)
-            a += da
-            du += ddu
-            mumax = max(mumax, mu)
-            j += 1
-        k = i - first
-        acc[k] = a
-        dudt[k] = du
-        mu_max[k] = mumax
+    width = spill.shape[2]
+    n_chunks = (last + FORCE_CHUNK - 1) // FORCE_CHUNK
+    needed = np.zeros(n_chunks, dtype=np.int64)
+    for ch in prange(n_chunks):
+        i0 = ch * FORCE_CHUNK
+        i1 = min(i0 + FORCE_CHUNK, last)
+        for i in range(i0, i1):
+            acc[i] = 0.0
+            dudt[i] = 0.0
+            mu_max[i] = 0.0
+        for k in range(width):
+            spill[0, ch, k] = 0.0
+            spill[1, ch, k] = 0.0
+            spill[2, ch, k] = 0.0
+        for i in range(i0, i1):
+            iu = np.uintp(i)
+            zi = z[iu]
+            vi = v[iu]
+            mi = m[iu]
+            hi = h[iu]
+            ci = c[iu]
+            rhoi = rho[iu]
+            alphai = alpha[iu]
+            hinv_i = hinv[iu]
+            radius = SUPPORT * hi
+            pti = p_force_term[iu]
+            pgi = p_gas_term[iu]
+            a = 0.0
+            du = 0.0
+            mumax = 0.0
+            j = i + 1
+            while j < n:
+                ju = np.uintp(j)
+                r = z[ju] - zi                      # z_i < z_j: sign(z_i - z_j) = -1
+                if r >= radius and left_reach[ju] >= zi:
+                    break
+                hinv_j = hinv[ju]
+                fi = NORM_1D * hinv_i * hinv_i * m4_dshape(r * hinv_i)
+                fj = NORM_1D * hinv_j * hinv_j * m4_dshape(r * hinv_j)
+                dv = vi - v[ju]
+                alpha_ij = 0.5 * (alphai + alpha[ju])
+                visc, mu = monaghan_pi(-r, dv, 0.5 * (hi + h[ju]), 0.5 * (ci + c[ju]),
+                                       0.5 * (rhoi + rho[ju]), alpha_ij,
+                                       beta_over_alpha * alpha_ij, eps)
+                half_visc = 0.5 * visc * (fi + fj)
+                pair = pti * fi + p_force_term[ju] * fj + half_visc    # symmetric in i, j
+                mj = m[ju]
+                a += mj * pair
+                du -= mj * dv * (pgi * fi + 0.5 * half_visc)
+                mumax = max(mumax, mu)
+                acc_j = -mi * pair
+                dudt_j = -mi * dv * (p_gas_term[ju] * fj + 0.5 * half_visc)
+                if j < i1:
+                    acc[ju] += acc_j
+                    dudt[ju] += dudt_j
+                    mu_max[ju] = max(mu_max[ju], mu)
+                else:
+                    k = j - i1
+                    if k < width:
+                        spill[0, ch, k] += acc_j
+                        spill[1, ch, k] += dudt_j
+                        spill[2, ch, k] = max(spill[2, ch, k], mu)
+                    needed[ch] = max(needed[ch], k + 1)
+                j += 1
+            acc[iu] += a
+            dudt[iu] += du
+            mu_max[iu] = max(mu_max[iu], mumax)
+    need = 0
+    for ch in range(n_chunks):
+        need = max(need, needed[ch])
+    if need > width:
+        return need
+    for ch in range(n_chunks):
+        i1 = min(ch * FORCE_CHUNK + FORCE_CHUNK, last)
+        for k in range(min(needed[ch], last - i1)):
+            j = i1 + k
+            acc[j] += spill[0, ch, k]
+            dudt[j] += spill[1, ch, k]
+            mu_max[j] = max(mu_max[j], spill[2, ch, k])
+    return need
 
 
 @njit(cache=True, parallel=True)

@@ -24,8 +24,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..errors import SmoothingLengthError
+from .. import arrays
 from ..boundary import POSITION, SCALAR, VECTOR, boundary_bands, extrapolate_linear
+from ..errors import SmoothingLengthError
 from ..kernels import SUPPORT
 from ..neighbours import support_reach
 from . import gravity, hydro
@@ -113,8 +114,18 @@ class NeutralHydro:
         """Work array ``name`` of length ``n``, reused between steps (grown by 25% as needed)."""
         buf = self._work.get(name)
         if buf is None or buf.shape[0] < n:
-            buf = self._work[name] = np.empty(int(1.25 * n) + 16, dtype=dtype)
+            buf = self._work[name] = arrays.empty(int(1.25 * n) + 16, dtype=dtype)
         return buf[:n]
+
+    def _spill_buffer(self, last: int, width: int) -> np.ndarray:
+        """The force sweep's per-chunk spill rows (:func:`slabsph.physics.hydro.force_kernel`)
+        for ``last`` particles, at least ``width`` wide; reused between steps."""
+        chunks = -(-last // hydro.FORCE_CHUNK)
+        spill = self._work.get("spill")
+        if spill is None or spill.shape[1] < chunks or spill.shape[2] < width:
+            old_width = 16 if spill is None else spill.shape[2]
+            spill = self._work["spill"] = np.zeros((3, int(1.25 * chunks) + 1, max(old_width, 2 * width)))
+        return spill
 
     def density(self, ps) -> None:
         """Summation density and h of every particle, plus grad-h factor and div v."""
@@ -166,8 +177,13 @@ class NeutralHydro:
         lay.fill((ps.h, terms[2], ps.rho, ps.c, ps.alpha, terms[0], terms[1]), (SCALAR,) * 7, ext)
         right_reach, left_reach = self._buffer("right_reach", n_ext), self._buffer("left_reach", n_ext)
         support_reach(z, ext[0], right_reach, left_reach)
-        hydro.force_kernel(z, v, m, *ext, right_reach, left_reach, prm.beta_over_alpha, prm.eps,
-                           lay.first, lay.last, ps.acc, ps.dudt, ps.mu_max)
+        out = tuple(self._buffer(name, n_ext) for name in ("acc_ext", "dudt_ext", "mu_max_ext"))
+        args = (z, v, m, *ext, left_reach, prm.beta_over_alpha, prm.eps, lay.last, *out)
+        need = hydro.force_kernel(*args, self._spill_buffer(lay.last, 0))
+        if need > self._work["spill"].shape[2]:        # a chunk reached farther than ever before
+            hydro.force_kernel(*args, self._spill_buffer(lay.last, need))
+        for dest, src in zip((ps.acc, ps.dudt, ps.mu_max), out):
+            dest[:] = src[lay.first:lay.last]
         if self.eos.isothermal:
             ps.dudt[:] = 0.0
 

@@ -54,17 +54,32 @@ def test_derivatives_match_finite_differences():
 
 
 def test_h_solve_terms_match_finite_differences():
-    """The second h-derivatives used by the Halley h-solves (``m4_h_terms``):
-    ``d^2W/dh^2 = NORM (2w + 4q w' + q^2 w'') / h^3`` and
-    ``d(dW/dr)/dh = -NORM (2w' + q w'') / h^3``, against central differences of W and dW/dr."""
+    r"""The h-derivatives used by the Halley h-solves and their Taylor carry (``m4_h_terms``):
+    ``d^2W/dh^2 = NORM (2w + 4q w' + q^2 w'') / h^3``,
+    ``d^3W/dh^3 = -NORM (6w + 18q w' + 9q^2 w'' + q^3 w''') / h^4``,
+    ``d(dW/dr)/dh = -NORM (2w' + q w'') / h^3`` and
+    ``d^2(dW/dr)/dh^2 = NORM (6w' + 6q w'' + q^2 w''') / h^4``, each against central
+    differences of the order below (W and dW/dr themselves for the lowest)."""
     h, e = 0.8, 1e-5
+
+    def whh_of(r, hh):
+        return NORM_1D * m4_h_terms(r / hh)[2] / hh**3
+
+    def dwh_of(r, hh):
+        return -NORM_1D * m4_h_terms(r / hh)[5] / hh**3
+
     # 36 points miss q = 1, where w''' jumps (a difference across it is first order in e)
     for r in np.linspace(0.01, 1.99, 36) * h:
-        _, _, whh, _, dwh = m4_h_terms(r / h)
+        _, _, whh, whhh, _, dwh, dwhh = m4_h_terms(r / h)
         d2 = (w_m4(r, h + e) - 2.0 * w_m4(r, h) + w_m4(r, h - e)) / e**2
+        d3 = (whh_of(r, h + e) - whh_of(r, h - e)) / (2 * e)
         d_grad = (dwdr_m4(r, h + e) - dwdr_m4(r, h - e)) / (2 * e)
+        d2_grad = (dwh_of(r, h + e) - dwh_of(r, h - e)) / (2 * e)
         assert abs(NORM_1D * whh / h**3 - d2) < 1e-4, f"d2W/dh2 at r={r}: {NORM_1D * whh / h**3} vs {d2}"
+        assert abs(-NORM_1D * whhh / h**4 - d3) < 1e-6, f"d3W/dh3 at r={r}: {-NORM_1D * whhh / h**4} vs {d3}"
         assert abs(-NORM_1D * dwh / h**3 - d_grad) < 1e-6, f"d(dW/dr)/dh at r={r}"
+        assert abs(NORM_1D * dwhh / h**4 - d2_grad) < 1e-6, \
+            f"d2(dW/dr)/dh2 at r={r}: {NORM_1D * dwhh / h**4} vs {d2_grad}"
 
 
 def test_support_and_continuity():

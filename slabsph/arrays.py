@@ -1,0 +1,47 @@
+"""Allocation of the per-particle arrays, staggered so that the hot loops' streams do not
+alias in the cache.
+
+NumPy takes arrays larger than a few hundred KB from ``mmap``, page-aligned, so every such
+array starts at the same offset modulo 4 KiB. A pair loop streams through a dozen or more of
+them at the same index; all of those addresses then fall into the same L1 set, which holds
+only 8 lines, and the loop evicts its own data (measured: the force sweep ran 2.4x slower at
+N = 1e5 than at 1e4). :func:`empty` and :func:`zeros` start each new array 9 cache lines
+further round the 4 KiB page than the previous one (64 distinct offsets), at a cost of at
+most 4 KiB per array.
+"""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+
+_PAGE = 4096
+_LINE = 64
+#: cache lines between the start offsets (mod 4 KiB) of consecutively allocated arrays;
+#: odd, so that 64 consecutive arrays all get different offsets
+_STAGGER_LINES = 9
+_slots = itertools.count()
+
+
+def empty(n: int, dtype=np.float64) -> np.ndarray:
+    """An uninitialised contiguous array of ``n`` elements, with its start staggered (above)."""
+    dtype = np.dtype(dtype)
+    raw = np.empty(int(n) + _PAGE // dtype.itemsize, dtype=dtype)
+    target = (next(_slots) * _STAGGER_LINES * _LINE) % _PAGE
+    shift = ((target - raw.ctypes.data) % _PAGE) // dtype.itemsize
+    return raw[shift:shift + int(n)]
+
+
+def zeros(n: int, dtype=np.float64) -> np.ndarray:
+    """:func:`empty`, filled with zeros."""
+    out = empty(n, dtype)
+    out[...] = 0
+    return out
+
+
+def copy(a: np.ndarray) -> np.ndarray:
+    """A staggered contiguous copy of the 1D array ``a``."""
+    out = empty(a.shape[0], a.dtype)
+    out[...] = a
+    return out
