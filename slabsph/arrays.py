@@ -45,3 +45,22 @@ def copy(a: np.ndarray) -> np.ndarray:
     out = empty(a.shape[0], a.dtype)
     out[...] = a
     return out
+
+
+class WorkBuffers:
+    """Named work arrays reused from step to step (no allocation in the steady state): a
+    buffer grows by 25% when a longer one is asked for; all are staggered (:func:`empty`)."""
+
+    def __init__(self):
+        self._buffers: dict[str, np.ndarray] = {}
+
+    def get(self, name: str, n: int, dtype=np.float64) -> np.ndarray:
+        """The first ``n`` elements of buffer ``name`` (contents undefined)."""
+        buf = self._buffers.get(name)
+        if buf is None or buf.shape[0] < n or buf.dtype != dtype:
+            buf = self._buffers[name] = empty(int(1.25 * n) + 16, dtype=dtype)
+        return buf[:n]
+
+    def many(self, names, n: int, dtype=np.float64) -> tuple[np.ndarray, ...]:
+        """:meth:`get` of several buffers of the same length."""
+        return tuple(self.get(name, n, dtype) for name in names)

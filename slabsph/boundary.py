@@ -97,10 +97,27 @@ class GhostLayout:
     def n_ext(self) -> int:
         return self.n_left + self.n + self.n_right
 
+    @property
+    def is_identity(self) -> bool:
+        """No ghosts: the extended list is the real particles themselves."""
+        return self.n_left == 0 and self.n_right == 0
+
     def fill(self, reals, parity, outs) -> None:
         """Extend several fields at once into preallocated arrays (``outs[f][:n_ext]``)."""
+        if self.is_identity:            # plain copies; a Numba call costs ~10 us to dispatch
+            for real, out in zip(reals, outs):
+                out[:self.n] = real
+            return
         extend_fields(tuple(reals), np.asarray(parity, dtype=np.int64), self.n_left, self.n_right,
                       self.mirror, self.zmin, self.zmax, tuple(outs))
+
+    def extended(self, reals, parity, outs) -> tuple[np.ndarray, ...]:
+        """The extended fields, to be read only: the real arrays themselves when there are
+        no ghosts (no copy), else ``outs`` filled by :meth:`fill`."""
+        if self.is_identity:
+            return tuple(reals)
+        self.fill(reals, parity, outs)
+        return tuple(outs)
 
     def _extend_one(self, real, parity) -> np.ndarray:
         real = np.ascontiguousarray(real, dtype=np.float64)

@@ -170,9 +170,8 @@ class Simulation:
             dt = min(dt, ion_timestep(tcfg.criteria, tcfg.courant, self.ions, self.cfg.ambipolar.gamma_ad,
                                       diffusion_limit=not self._sts))
         if self.cooling is not None:
-            net = ps.cool - ps.heat_cr - (ps.heat_ad if self.cooling.ad_heating else 0.0)
-            dt = min(dt, cooling_timestep(self.cfg.cooling.courant, ps.u, net,
-                                          self.cooling.beta(ps.rho) * ps.cool))
+            dt = min(dt, cooling_timestep(self.cfg.cooling.courant, ps.u, ps.cool, ps.heat_cr,
+                                          ps.heat_ad, self.cooling.ad_heating, ps.cool_beta))
         return min(dt, tcfg.dt_max)
 
     def _source_powers(self):

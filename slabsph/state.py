@@ -23,8 +23,9 @@ NEUTRAL_FIELDS = (
     # two-fluid coupling: h for ion neighbours, ion density (eq. 4), drift interpolated
     # from the ions, drag acceleration (eq. 11), ambipolar heating rate (eq. 28)
     "h_x", "rho_i", "v_d", "a_drag", "heat_ad",
-    # energy source terms per unit mass: cooling Lambda (T/10K)^beta, cosmic-ray heating
-    "cool", "heat_cr",
+    # energy source terms per unit mass: cooling Lambda (T/10K)^beta, cosmic-ray heating,
+    # and the exponent beta(rho) of the cooling law (eq. 30)
+    "cool", "heat_cr", "cool_beta",
 )
 
 #: Per-particle arrays of the ions (massless in the dynamics: no inertia, eq. 13).

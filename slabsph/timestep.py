@@ -52,6 +52,33 @@ def neutral_timestep(criteria: str, courant: float, h, v, c, acc, alpha, beta_ov
     return courant * min(cour, float(np.sqrt(accel)))
 
 
+@njit(cache=True, parallel=True)
+def _ion_limits(paper, h, h_x, B, rho_i, rho_n, c, v, gamma_ad):
+    """``(min h / signal, min h^2 / eta_AD)`` over the ions (chunked parallel minima), with
+    ``h = min(h, h_x)`` in the first; see :func:`ion_timestep`."""
+    n = h.shape[0]
+    n_chunks = (n + _CHUNK - 1) // _CHUNK
+    signal = np.full(n_chunks, np.inf)
+    diffusion = np.full(n_chunks, np.inf)
+    for k in prange(n_chunks):
+        best_s = np.inf
+        best_d = np.inf
+        for a in range(k * _CHUNK, min((k + 1) * _CHUNK, n)):
+            hh = min(h[a], h_x[a])
+            if paper:
+                v_a = abs(B[a]) / np.sqrt(rho_i[a])
+                best_s = min(best_s, hh / max(v_a, _TINY), hh / max(abs(v[a]), _TINY))
+            else:
+                v_an = abs(B[a]) / np.sqrt(rho_n[a])
+                best_s = min(best_s, hh / max(c[a] + v_an + abs(v[a]), _TINY))
+            eta_ad = B[a] * B[a] / (gamma_ad * rho_i[a] * rho_n[a])
+            # the drift is a sum over ions: its stability is set by the ion smoothing length
+            best_d = min(best_d, h[a] * h[a] / max(eta_ad, _TINY))
+        signal[k] = best_s
+        diffusion[k] = best_d
+    return signal.min(), diffusion.min()
+
+
 def ion_timestep(criteria: str, courant: float, ions, gamma_ad: float,
                  diffusion_limit: bool = True) -> float:
     """Ion limits. ``paper``: eq. (33) with the ion Alfven speed ``B / sqrt(mu0 rho_i)`` and
@@ -61,32 +88,42 @@ def ion_timestep(criteria: str, courant: float, ions, gamma_ad: float,
     (:func:`ad_diffusion_timestep`), left out with ``diffusion_limit = False`` (the drift is
     super-time-stepped, :mod:`slabsph.sts`).
     """
-    h = np.minimum(ions.h, ions.h_x)
-    if criteria == "paper":
-        v_a = np.abs(ions.B) / np.sqrt(ions.rho_i)
-        return courant * float(min(np.min(h / np.maximum(v_a, _TINY)),
-                                   np.min(h / np.maximum(np.abs(ions.v), _TINY))))
-    v_an = np.abs(ions.B) / np.sqrt(ions.rho_n)
-    signal = np.min(h / np.maximum(ions.c + v_an + np.abs(ions.v), _TINY))
-    if not diffusion_limit:
+    signal, diffusion = _ion_limits(criteria == "paper", ions.h, ions.h_x, ions.B, ions.rho_i,
+                                    ions.rho_n, ions.c, ions.v, float(gamma_ad))
+    if criteria == "paper" or not diffusion_limit:
         return courant * float(signal)
-    return courant * float(min(signal, _diffusion_time(ions, gamma_ad)))
-
-
-def _diffusion_time(ions, gamma_ad: float) -> float:
-    eta_ad = ions.B**2 / (gamma_ad * ions.rho_i * ions.rho_n)
-    # the drift is a sum over ions: its stability is set by the ion smoothing length
-    return np.min(ions.h * ions.h / np.maximum(eta_ad, _TINY))
+    return courant * float(min(signal, diffusion))
 
 
 def ad_diffusion_timestep(courant: float, ions, gamma_ad: float) -> float:
     """The explicit ambipolar-diffusion limit ``C min_a h_a^2 / eta_AD,a`` of the ``physical``
     criteria, whatever the criteria in use: the explicit step the super steps are measured in."""
-    return courant * float(_diffusion_time(ions, gamma_ad))
+    _, diffusion = _ion_limits(False, ions.h, ions.h_x, ions.B, ions.rho_i, ions.rho_n, ions.c,
+                               ions.v, float(gamma_ad))
+    return courant * float(diffusion)
 
 
-def cooling_timestep(courant: float, u, net_cooling, relaxation_rate) -> float:
+@njit(cache=True, parallel=True)
+def _cooling_limit(u, cool, heat_cr, heat_ad, ad_heating, beta):
+    """``min u / max(|Omega|, |beta Lambda|)`` (chunked parallel minimum); see
+    :func:`cooling_timestep`."""
+    n = u.shape[0]
+    n_chunks = (n + _CHUNK - 1) // _CHUNK
+    best = np.full(n_chunks, np.inf)
+    for k in prange(n_chunks):
+        b = np.inf
+        for i in range(k * _CHUNK, min((k + 1) * _CHUNK, n)):
+            net = cool[i] - heat_cr[i]
+            if ad_heating:
+                net -= heat_ad[i]
+            scale = max(abs(net), abs(beta[i] * cool[i]))
+            b = min(b, u[i] / max(scale, _TINY))
+        best[k] = b
+    return best.min()
+
+
+def cooling_timestep(courant: float, u, cool, heat_cr, heat_ad, ad_heating: bool, beta) -> float:
     """Cooling limit ``dt <= C u / max(|Omega|, |dOmega/du| u)``: the cooling time, and near
-    thermal equilibrium (Omega -> 0) the relaxation time ``1/|dOmega/du| = u / |beta Lambda|``."""
-    scale = np.maximum(np.abs(net_cooling), np.abs(relaxation_rate))
-    return courant * float(np.min(u / np.maximum(scale, _TINY)))
+    thermal equilibrium (Omega -> 0) the relaxation time ``1/|dOmega/du| = u / |beta Lambda|``;
+    ``Omega = cool - heat_cr [- heat_ad]`` (eq. 21), ``beta`` the exponent of eq. (30)."""
+    return courant * float(_cooling_limit(u, cool, heat_cr, heat_ad, bool(ad_heating), beta))

@@ -14,7 +14,7 @@ from numba import njit, prange
 
 from ..kernels import FASTMATH, NORM_1D, SUPPORT, m4_dshape, m4_shape
 from ..neighbours import search_from
-from .hydro import monaghan_pi
+from .hydro import monaghan_pi_slope
 
 
 @njit(cache=True, inline="always", fastmath=FASTMATH)
@@ -35,11 +35,13 @@ def _dw_sym(r, hinv_1, hinv_2):
 
 
 @njit(cache=True, parallel=True, fastmath=FASTMATH)
-def neutrals_at_targets(zt, ht, first, last, zs, hs, m, vol, v, c, lo, hi, rho_out, v_out, c_out):
+def neutrals_at_targets(zt, ht, first, last, zs, hinv_s, m, vol, v, c, lo, hi, rho_out, v_out,
+                        c_out):
     """The neutral state at the ions, one pass over the ion-neutral pairs:
     ``rho_out = sum_s m_s W_ts`` (eq. 3's density at the ions) and the Shepard-normalised
     interpolations ``sum_s V_s f_s W_ts / sum_s V_s W_ts`` of the velocity and sound speed
-    (:func:`shepard_interpolate`; ``V = m / rho``). Targets without sources get NaN."""
+    (:func:`shepard_interpolate`; ``V = m / rho``). ``hinv_s`` are the sources' ``1 / h``.
+    Targets without sources get NaN."""
     for t in prange(first, last):
         rho_t = 0.0
         num_v = 0.0
@@ -47,7 +49,7 @@ def neutrals_at_targets(zt, ht, first, last, zs, hs, m, vol, v, c, lo, hi, rho_o
         den = 0.0
         hinv_t = 1.0 / ht[t]
         for s in range(lo[t], hi[t]):
-            w = _w_sym(abs(zt[t] - zs[s]), hinv_t, 1.0 / hs[s])
+            w = _w_sym(abs(zt[t] - zs[s]), hinv_t, hinv_s[s])
             rho_t += m[s] * w
             wv = vol[s] * w
             num_v += wv * v[s]
@@ -59,19 +61,20 @@ def neutrals_at_targets(zt, ht, first, last, zs, hs, m, vol, v, c, lo, hi, rho_o
 
 
 @njit(cache=True, parallel=True, fastmath=FASTMATH)
-def shepard_interpolate(zt, ht, first, last, zs, hs, vol, fs, lo, hi, out):
+def shepard_interpolate(zt, ht, first, last, zs, hinv_s, vol, fs, lo, hi, out):
     """Normalised SPH interpolation ``sum_s V_s f_s W_ts / sum_s V_s W_ts``.
 
     With ``V = m / rho`` of the neutrals this is the neutral velocity at the ions of
     eq. (13); the normalisation keeps a uniform flow exactly uniform (no spurious drift
-    from the kernel's 0.2% summation bias). Targets without sources get NaN.
+    from the kernel's 0.2% summation bias). ``hinv_s`` are the sources' ``1 / h``. Targets
+    without sources get NaN.
     """
     for t in prange(first, last):
         num = 0.0
         den = 0.0
         hinv_t = 1.0 / ht[t]
         for s in range(lo[t], hi[t]):
-            w = vol[s] * _w_sym(abs(zt[t] - zs[s]), hinv_t, 1.0 / hs[s])
+            w = vol[s] * _w_sym(abs(zt[t] - zs[s]), hinv_t, hinv_s[s])
             num += w * fs[s]
             den += w
         out[t] = num / den if den > 0.0 else np.nan
@@ -91,8 +94,8 @@ def gather_sum(z, h, first, last, w, lo, hi, out):
 
 
 @njit(cache=True, parallel=True, fastmath=FASTMATH)
-def drift_kernel(z, h, m, rho_i, B, v, c, lo, hi, first, last, form, alpha_s, beta_s, eps,
-                 correct, with_mag, out_mag, out_visc, out_diag):
+def drift_kernel(z, h, hinv, vol, m, rho_i, B, v, c, lo, hi, first, last, form, alpha_s, beta_s,
+                 eps, correct, with_mag, out_mag, out_visc, out_diag):
     """Ion force per unit ion mass, magnetic and viscous parts; ``v_d = (mag + visc) / (gamma_AD rho_n)``.
 
     ``form`` 10 (default, "density inside the operator"), eq. (10):
@@ -100,6 +103,7 @@ def drift_kernel(z, h, m, rho_i, B, v, c, lo, hi, first, last, form, alpha_s, be
     ``form`` 7, eq. (7): ``-(1/(mu0 rho_i,a)) sum_b (m_b/rho_i,b) B_b B_a dW_ab - sum_b m_b Pi_ab dW_ab``.
     ``Pi_ab`` is the ion artificial viscosity of eqs. (8)-(9) with ion densities and the
     ion velocities ``v``; ``c`` the sound speed at the ions. ``alpha_s = beta_s = 0`` skips it.
+    ``hinv = 1 / h`` and ``vol = m / rho_i`` per ion (computed once, not per pair).
     ``correct``: divide the magnetic gradient sum by its discrete first moment
     ``-sum_b V_b z_ab dW_ab``, which makes it exact for linear fields (Price 2012, sec. 2.3);
     on a lattice with ``h = 1.2 dz`` the plain M4 gradient is 2.2% too steep.
@@ -114,29 +118,26 @@ def drift_kernel(z, h, m, rho_i, B, v, c, lo, hi, first, last, form, alpha_s, be
         visc = 0.0
         diag = 0.0
         moment = 0.0
-        hinv_a = 1.0 / h[a]
+        hinv_a = hinv[a]
         for b in range(lo[a], hi[a]):
             if b == a:
                 continue
             dz = z[a] - z[b]
             r = abs(dz)
-            if r >= SUPPORT * h[a] and r >= SUPPORT * h[b]:
+            if r * hinv_a >= SUPPORT and r * hinv[b] >= SUPPORT:
                 continue
             s = 1.0 if dz > 0.0 else -1.0
-            dw = _dw_sym(r, hinv_a, 1.0 / h[b]) * s
-            vol_b = m[b] / rho_i[b]
+            dw = _dw_sym(r, hinv_a, hinv[b]) * s
+            vol_b = vol[b]
             if with_mag:
                 moment -= vol_b * dz * dw
             pi_ab = 0.0
             dpi_dva = 0.0
             if with_visc:
-                hbar = 0.5 * (h[a] + h[b])
-                cbar = 0.5 * (c[a] + c[b])
-                rhobar = 0.5 * (rho_i[a] + rho_i[b])
-                pi_ab, mu_pos = monaghan_pi(dz, v[a] - v[b], hbar, cbar, rhobar, alpha_s, beta_s, eps)
-                if pi_ab != 0.0:
-                    dpi_dva = (-alpha_s * cbar - 2.0 * beta_s * mu_pos) / rhobar \
-                        * hbar * dz / (dz * dz + eps * hbar * hbar)
+                pi_ab, _, dpi_dva = monaghan_pi_slope(dz, v[a] - v[b], 0.5 * (h[a] + h[b]),
+                                                      0.5 * (c[a] + c[b]),
+                                                      0.5 * (rho_i[a] + rho_i[b]), alpha_s,
+                                                      beta_s, eps)
             if form == 10:
                 if with_mag:
                     mag += vol_b * (B[b] * B[b] - B[a] * B[a]) * dw
@@ -162,22 +163,23 @@ def drift_kernel(z, h, m, rho_i, B, v, c, lo, hi, first, last, form, alpha_s, be
 
 
 @njit(cache=True, parallel=True, fastmath=FASTMATH)
-def induction_kernel(z, h, m, rho_i, B, v, lo, hi, first, last, correct, out):
-    """Eq. (14): ``dB_a/dt = sum_b (m_b / rho_i,b) B_a v_ab dW_ab/dz_a`` (ideal, following the ions),
-    optionally normalised by the gradient's discrete first moment as in :func:`drift_kernel`."""
+def induction_kernel(z, hinv, vol, B, v, lo, hi, first, last, correct, out):
+    """Eq. (14): ``dB_a/dt = sum_b (m_b / rho_i,b) B_a v_ab dW_ab/dz_a`` (ideal, following the
+    ions; ``vol = m / rho_i``, ``hinv = 1 / h``), optionally normalised by the gradient's
+    discrete first moment as in :func:`drift_kernel`."""
     for a in prange(first, last):
         acc = 0.0
         moment = 0.0
-        hinv_a = 1.0 / h[a]
+        hinv_a = hinv[a]
         for b in range(lo[a], hi[a]):
             if b == a:
                 continue
             dz = z[a] - z[b]
             r = abs(dz)
             s = 1.0 if dz > 0.0 else -1.0
-            dw = _dw_sym(r, hinv_a, 1.0 / h[b]) * s
-            acc += m[b] / rho_i[b] * (v[a] - v[b]) * dw
-            moment -= m[b] / rho_i[b] * dz * dw
+            dw = _dw_sym(r, hinv_a, hinv[b]) * s
+            acc += vol[b] * (v[a] - v[b]) * dw
+            moment -= vol[b] * dz * dw
         if correct and moment > 0.0:
             acc /= moment
         out[a] = B[a] * acc

@@ -41,9 +41,13 @@ class CoolingModel:
         rho = np.ascontiguousarray(rho, dtype=np.float64)
         T = np.ascontiguousarray(np.broadcast_to(T, rho.shape), dtype=np.float64)
         out = np.empty_like(rho)
-        cooling_kernel(rho, T, self.a0, self.a1, self.a2, self.b0, self.b1, self.b2,
-                       self.rho_ref, self.T_ref, out)
+        self.cooling_into(rho, T, out, np.empty_like(rho))
         return out
+
+    def cooling_into(self, rho, T, out, beta_out) -> None:
+        """:meth:`cooling` into ``out``, and the exponent ``beta(rho)`` into ``beta_out``."""
+        cooling_kernel(rho, T, self.a0, self.a1, self.a2, self.b0, self.b1, self.b2,
+                       self.rho_ref, self.T_ref, out, beta_out)
 
     def net_cooling(self, rho, T, heat_ad):
         """``Omega(rho, T)`` including the ambipolar heating if it is switched on."""
@@ -61,10 +65,11 @@ class CoolingModel:
 
 
 @njit(cache=True, parallel=True)
-def cooling_kernel(rho, T, a0, a1, a2, b0, b1, b2, rho_ref, T_ref, out):
-    """``Lambda(rho) (T / T_ref)^beta(rho)`` of every particle (eqs. 21, 29, 30)."""
+def cooling_kernel(rho, T, a0, a1, a2, b0, b1, b2, rho_ref, T_ref, out, beta_out):
+    """``Lambda(rho) (T / T_ref)^beta(rho)`` of every particle (eqs. 21, 29, 30), and ``beta``."""
     # as one exponential: ln Lambda + beta ln(T / T_ref), three transcendentals instead of five
     for i in prange(rho.shape[0]):
         x = np.log10(rho[i] / rho_ref)
         beta = b0 + b1 * x + b2 * x * x
+        beta_out[i] = beta
         out[i] = np.exp(_LN10 * (a0 + a1 * x + a2 * x * x) + beta * np.log(T[i] / T_ref))

@@ -187,17 +187,29 @@ def pressure_terms(p, B, omega, rho, h, p_ext, p_force_term, p_gas_term, hinv):
 
 
 @njit(cache=True, inline="always", fastmath=FASTMATH)
-def monaghan_pi(dz, dv, hbar, cbar, rhobar, alpha, beta, eps):
-    """Monaghan artificial viscosity, eqs. (8)-(9): returns (Pi_ij, mu_ij); 0 if receding.
+def monaghan_pi_slope(dz, dv, hbar, cbar, rhobar, alpha, beta, eps):
+    """Monaghan artificial viscosity, eqs. (8)-(9), and its slope: ``(Pi_ij, -mu_ij,
+    dPi_ij/dv_i)``, all 0 for a receding pair.
 
     Written without a branch on approach/recession (``min(v_ij z_ij, 0)``): in noisy flows
     its sign is random and a branch would mispredict half the time. One division per pair:
-    ``Pi = (mu / rhobar) (-alpha cbar + beta mu)`` with ``mu / rhobar`` from one reciprocal.
+    ``Pi = (mu / rhobar) (beta mu - alpha cbar)`` and ``dPi/dv_i = (2 beta mu - alpha cbar)
+    (dmu/dv_i) / rhobar`` from one reciprocal. Callers that do not use the slope lose it
+    to the optimiser (the function is inlined).
     """
     vr = min(dv * dz, 0.0)
-    mu_over_rho = hbar * vr / ((dz * dz + eps * hbar * hbar) * rhobar)     # <= 0
+    inv = 1.0 / ((dz * dz + eps * hbar * hbar) * rhobar)
+    mu_over_rho = hbar * vr * inv                    # <= 0
     mu = mu_over_rho * rhobar
-    return mu_over_rho * (beta * mu - alpha * cbar), -mu
+    slope = (2.0 * beta * mu - alpha * cbar) * hbar * dz * inv if vr < 0.0 else 0.0
+    return mu_over_rho * (beta * mu - alpha * cbar), -mu, slope
+
+
+@njit(cache=True, inline="always", fastmath=FASTMATH)
+def monaghan_pi(dz, dv, hbar, cbar, rhobar, alpha, beta, eps):
+    """``(Pi_ij, -mu_ij)`` of :func:`monaghan_pi_slope`."""
+    pi, mu_pos, _ = monaghan_pi_slope(dz, dv, hbar, cbar, rhobar, alpha, beta, eps)
+    return pi, mu_pos
 
 
 #: Particles per chunk of the pair sweep of :func:`force_kernel`; fixed, so that the order of

@@ -74,7 +74,8 @@ class NeutralHydro:
         self.G = G
         self.cooling = cooling
         self.layout = None
-        self._work = {}
+        self._work = arrays.WorkBuffers()
+        self._spill = np.zeros((3, 1, 16))
 
     def evaluate(self, ps, coupling=None) -> None:
         """Every rate of the neutrals at their current positions, velocities, energies.
@@ -103,28 +104,20 @@ class NeutralHydro:
         """Energy source of eq. (20): ``du/dt -= Omega`` (eqs. 21, 28-30). Local, so never
         extrapolated at the boundary (the heating Gamma_AD of band particles already is)."""
         cool = self.cooling
-        ps.cool[:] = cool.cooling(ps.rho, self.eos.temperature(ps.u))
+        cool.cooling_into(ps.rho, self.eos.temperature(ps.u), ps.cool, ps.cool_beta)
         ps.heat_cr[:] = cool.gamma_cr
         ps.dudt += ps.heat_cr - ps.cool
         if cool.ad_heating:
             ps.dudt += ps.heat_ad
 
     # -- density -------------------------------------------------------------------
-    def _buffer(self, name: str, n: int, dtype=np.float64) -> np.ndarray:
-        """Work array ``name`` of length ``n``, reused between steps (grown by 25% as needed)."""
-        buf = self._work.get(name)
-        if buf is None or buf.shape[0] < n:
-            buf = self._work[name] = arrays.empty(int(1.25 * n) + 16, dtype=dtype)
-        return buf[:n]
-
     def _spill_buffer(self, last: int, width: int) -> np.ndarray:
         """The force sweep's per-chunk spill rows (:func:`slabsph.physics.hydro.force_kernel`)
         for ``last`` particles, at least ``width`` wide; reused between steps."""
         chunks = -(-last // hydro.FORCE_CHUNK)
-        spill = self._work.get("spill")
-        if spill is None or spill.shape[1] < chunks or spill.shape[2] < width:
-            old_width = 16 if spill is None else spill.shape[2]
-            spill = self._work["spill"] = np.zeros((3, int(1.25 * chunks) + 1, max(old_width, 2 * width)))
+        spill = self._spill
+        if spill.shape[1] < chunks or spill.shape[2] < width:
+            spill = self._spill = np.zeros((3, int(1.25 * chunks) + 1, max(spill.shape[2], 2 * width)))
         return spill
 
     def density(self, ps) -> None:
@@ -140,8 +133,8 @@ class NeutralHydro:
                     f"{ps.h[i]:.4g}, beyond the domain length {self.boundary.length:.4g}")
             lay = self.boundary.ghosts(ps.z, width)
             n_ext = lay.n_ext
-            z, v, m = (self._buffer(name, n_ext) for name in ("z", "v", "m"))
-            lay.fill((ps.z, ps.v, ps.m), (POSITION, VECTOR, SCALAR), (z, v, m))
+            z, v, m = lay.extended((ps.z, ps.v, ps.m), (POSITION, VECTOR, SCALAR),
+                                   self._work.many(("z", "v", "m"), n_ext))
             failed = hydro.density_h_kernel(z, m, v, lay.first, lay.last, prm.eta, prm.h_tol,
                                             prm.h_max_iter, ps.h, ps.rho, ps.omega, ps.divv,
                                             ps.h_iter)
@@ -169,21 +162,24 @@ class NeutralHydro:
         lay = self.layout
         prm = self.params
         n, n_ext = ps.n, lay.n_ext
-        z, v, m = (self._buffer(name, n_ext) for name in ("z", "v", "m"))
-        terms = tuple(self._buffer(name, n) for name in ("p_force", "p_gas", "hinv"))
+        z, v, m = lay.extended((ps.z, ps.v, ps.m), (POSITION, VECTOR, SCALAR),
+                               self._work.many(("z", "v", "m"), n_ext))
+        terms = self._work.many(("p_force", "p_gas", "hinv"), n)
         hydro.pressure_terms(ps.p, ps.B, ps.omega, ps.rho, ps.h, self.p_ext, *terms)
-        ext = tuple(self._buffer(name, n_ext) for name in
-                    ("h_ext", "hinv_ext", "rho_ext", "c_ext", "alpha_ext", "p_force_ext", "p_gas_ext"))
-        lay.fill((ps.h, terms[2], ps.rho, ps.c, ps.alpha, terms[0], terms[1]), (SCALAR,) * 7, ext)
-        right_reach, left_reach = self._buffer("right_reach", n_ext), self._buffer("left_reach", n_ext)
+        ext = lay.extended((ps.h, terms[2], ps.rho, ps.c, ps.alpha, terms[0], terms[1]), (SCALAR,) * 7,
+                           self._work.many(("h_ext", "hinv_ext", "rho_ext", "c_ext", "alpha_ext",
+                                            "p_force_ext", "p_gas_ext"), n_ext))
+        right_reach, left_reach = self._work.many(("right_reach", "left_reach"), n_ext)
         support_reach(z, ext[0], right_reach, left_reach)
-        out = tuple(self._buffer(name, n_ext) for name in ("acc_ext", "dudt_ext", "mu_max_ext"))
+        results = (ps.acc, ps.dudt, ps.mu_max)
+        out = results if lay.is_identity else self._work.many(("acc_ext", "dudt_ext", "mu_max_ext"), n_ext)
         args = (z, v, m, *ext, left_reach, prm.beta_over_alpha, prm.eps, lay.last, *out)
         need = hydro.force_kernel(*args, self._spill_buffer(lay.last, 0))
-        if need > self._work["spill"].shape[2]:        # a chunk reached farther than ever before
+        if need > self._spill.shape[2]:        # a chunk reached farther than ever before
             hydro.force_kernel(*args, self._spill_buffer(lay.last, need))
-        for dest, src in zip((ps.acc, ps.dudt, ps.mu_max), out):
-            dest[:] = src[lay.first:lay.last]
+        if not lay.is_identity:
+            for dest, src in zip(results, out):
+                dest[:] = src[lay.first:lay.last]
         if self.eos.isothermal:
             ps.dudt[:] = 0.0
 

@@ -32,7 +32,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..boundary import band_size, extrapolate_linear
+from .. import arrays
+from ..boundary import POSITION, SCALAR, VECTOR, band_size, extrapolate_linear
 from ..errors import SmoothingLengthError
 from ..kernels import SUPPORT
 from ..neighbours import number_density_h, pair_ranges
@@ -68,18 +69,17 @@ class TwoFluidParams:
                    split_drift=cfg.timestep.ad_integrator == "sts")
 
 
-def _solve_h(zt, zs, first, last, h, prm, what):
-    n_out = np.empty(zt.shape[0])
-    it = np.zeros(zt.shape[0], dtype=np.int64)
+def _solve_h(zt, zs, first, last, h, prm, what, work):
+    n_out, it = work.get("solve_n", zt.shape[0]), work.get("solve_it", zt.shape[0], np.int64)
+    it[:] = 0
     number_density_h(zt, zs, first, last, h, prm.eta, prm.h_tol, prm.h_max_iter, n_out, it)
     if np.any(it[first:last] < 0):
         bad = first + int(np.argmin(it[first:last]))
         raise SmoothingLengthError(f"{what}: smoothing length did not converge at z = {zt[bad]:.6g}")
 
 
-def _ranges(zt, ht, zs, hs):
-    lo = np.empty(zt.shape[0], dtype=np.int64)
-    hi = np.empty(zt.shape[0], dtype=np.int64)
+def _ranges(zt, ht, zs, hs, work, name):
+    lo, hi = work.many((name + "_lo", name + "_hi"), zt.shape[0], np.int64)
     pair_ranges(zt, ht, zs, hs, lo, hi)
     return lo, hi
 
@@ -91,6 +91,7 @@ class TwoFluid:
         self.params = params
         self.law = law
         self.boundary = boundary
+        self._work = arrays.WorkBuffers()
 
     def evaluate(self, neutrals, ions, neutral_layout, initial: bool = False) -> None:
         """Fill the ion state and the neutrals' ``rho_i``, ``v_d``, ``a_drag``, ``heat_ad``.
@@ -124,33 +125,39 @@ class TwoFluid:
         """
         prm = self.params
         bnd = self.boundary
+        work = self._work
         bnd.wrap(ions.z)
         ions.sort_by_position()
         ni = ions.n
 
         # -- ghosts of both species ------------------------------------------------------
         lay_n = neutral_layout
-        zn = lay_n.extend_position(neutrals.z)
+        n_ext_n = lay_n.n_ext
+        (zn,) = lay_n.extended((neutrals.z,), (POSITION,), (work.get("zn", n_ext_n),))
         width = 1.25 * SUPPORT * float(max(np.max(ions.h), np.max(ions.h_x), np.max(neutrals.h_x)))
         lay_i = bnd.ghosts(ions.z, width) if bnd.has_ghosts else bnd.ghosts(ions.z, 0.0)
-        zi = lay_i.extend_position(ions.z)
+        n_ext_i = lay_i.n_ext
+        # (h_ii is ions.h itself when the ions have no ghosts: the ion-ion solve then writes it)
+        zi, h_ii = lay_i.extended((ions.z, ions.h), (POSITION, SCALAR), work.many(("zi", "h_ii"), n_ext_i))
         real_i = slice(lay_i.first, lay_i.last)
 
         # -- smoothing lengths (fixed neighbour number) ------------------------------------
-        h_ii = lay_i.extend(ions.h)
-        _solve_h(zi, zi, lay_i.first, lay_i.last, h_ii, prm, "ions among ions")
-        ions.h[:] = h_ii[real_i]
-        h_ii = lay_i.extend(ions.h)
-        _solve_h(ions.z, zn, 0, ni, ions.h_x, prm, "ions among neutrals")
-        _solve_h(neutrals.z, zi, 0, neutrals.n, neutrals.h_x, prm, "neutrals among ions")
+        _solve_h(zi, zi, lay_i.first, lay_i.last, h_ii, prm, "ions among ions", work)
+        if not lay_i.is_identity:
+            ions.h[:] = h_ii[real_i]
+            lay_i.fill((ions.h,), (SCALAR,), (h_ii,))
+        _solve_h(ions.z, zn, 0, ni, ions.h_x, prm, "ions among neutrals", work)
+        _solve_h(neutrals.z, zi, 0, neutrals.n, neutrals.h_x, prm, "neutrals among ions", work)
 
         # -- neutral quantities at the ions ------------------------------------------------
-        hxn = lay_n.extend(neutrals.h_x)
-        lo, hi = _ranges(ions.z, ions.h_x, zn, hxn)
-        m_n = lay_n.extend(neutrals.m)
-        vol_n = m_n / lay_n.extend(neutrals.rho)
-        ambipolar.neutrals_at_targets(ions.z, ions.h_x, 0, ni, zn, hxn, m_n, vol_n,
-                                      lay_n.extend_velocity(neutrals.v), lay_n.extend(neutrals.c),
+        hxn, m_n, rho_n, v_n, c_n = lay_n.extended(
+            (neutrals.h_x, neutrals.m, neutrals.rho, neutrals.v, neutrals.c),
+            (SCALAR, SCALAR, SCALAR, VECTOR, SCALAR),
+            work.many(("hxn", "m_n", "rho_n", "v_n", "c_n"), n_ext_n))
+        vol_n = np.divide(m_n, rho_n, out=work.get("vol_n", n_ext_n))     # V = m / rho
+        hinv_xn = np.divide(1.0, hxn, out=work.get("hinv_xn", n_ext_n))
+        lo, hi = _ranges(ions.z, ions.h_x, zn, hxn, work, "ion_neutral")
+        ambipolar.neutrals_at_targets(ions.z, ions.h_x, 0, ni, zn, hinv_xn, m_n, vol_n, v_n, c_n,
                                       lo, hi, ions.rho_n, ions.v_n, ions.c)
         ions.rho_i[:] = self.law(ions.rho_n)
 
@@ -174,21 +181,23 @@ class TwoFluid:
         # an ion carries per volume, B_a = phi_a / V_a, so sum_a m_a B_a / rho_i,a = sum_a phi_a.
         # (Updating m by the ratio rho_i / sum_b m_b W_ab instead leaves odd-even mass modes
         # that the kernel sum cannot see, and B = phi rho_i / m then zigzags.)
-        vol = ions.h / prm.eta
-        ions.m[:] = ions.rho_i * vol
-        lo_ii, hi_ii = _ranges(zi, h_ii, zi, h_ii)
-        rho_sum = np.empty(zi.shape[0])
-        ambipolar.gather_sum(zi, h_ii, lay_i.first, lay_i.last, lay_i.extend(ions.m), lo_ii, hi_ii,
-                             rho_sum)
+        vol = np.divide(ions.h, prm.eta, out=work.get("vol_real", ni))
+        np.multiply(ions.rho_i, vol, out=ions.m)
+        lo_ii, hi_ii = _ranges(zi, h_ii, zi, h_ii, work, "ion_ion")
+        (m_i,) = lay_i.extended((ions.m,), (SCALAR,), (work.get("m_i", n_ext_i),))
+        rho_sum = work.get("rho_sum", n_ext_i)
+        ambipolar.gather_sum(zi, h_ii, lay_i.first, lay_i.last, m_i, lo_ii, hi_ii, rho_sum)
         ions.rho_sum[:] = rho_sum[real_i]
         if prm.induction == "flux" or initial:
-            ions.B[:] = ions.phi / vol
+            np.divide(ions.phi, vol, out=ions.B)
         else:
-            ions.phi[:] = ions.B * vol
+            np.multiply(ions.B, vol, out=ions.phi)
 
         # -- drift velocity (eq. 10 / eq. 7), ion velocity (eq. 13), induction (eq. 14) ----
-        m_i, rho_i_e, B_e = lay_i.extend(ions.m), lay_i.extend(ions.rho_i), lay_i.extend(ions.B)
-        c_e = lay_i.extend(ions.c)
+        rho_i_e, B_e, c_e = lay_i.extended((ions.rho_i, ions.B, ions.c), (SCALAR, SCALAR, SCALAR),
+                                           work.many(("rho_i_e", "B_e", "c_e"), n_ext_i))
+        hinv_ii = np.divide(1.0, h_ii, out=work.get("hinv_ii", n_ext_i))
+        vol_i = np.divide(m_i, rho_i_e, out=work.get("vol_i", n_ext_i))
         # The ion viscosity acts on the ion velocities relative to the neutral flow (the drift;
         # viscosity_velocity = "drift") or on the full ion velocities of eq. 13 ("ion"). It
         # depends on the drift itself: it is
@@ -196,35 +205,33 @@ class TwoFluid:
         # implicitly, v_d = (mag + visc(v*) + D v_d*) / (gamma_AD rho_n + D) with
         # D = -d visc / d v_a. Lagging it by a step, or taking it explicitly, is unstable
         # once visc dominates the drag on the smallest scales (weak coupling).
-        mag = np.empty(zi.shape[0])
-        visc = np.empty(zi.shape[0])
-        diag = np.empty(zi.shape[0])
-        ambipolar.drift_kernel(zi, h_ii, m_i, rho_i_e, B_e, zi, c_e, lo_ii, hi_ii, lay_i.first,
-                               lay_i.last, prm.drift_form, 0.0, 0.0, prm.softening, prm.gradient_correction,
+        mag, visc, diag = work.many(("mag", "visc", "diag"), n_ext_i)
+        kernel_args = (zi, h_ii, hinv_ii, vol_i, m_i, rho_i_e, B_e)
+        ambipolar.drift_kernel(*kernel_args, zi, c_e, lo_ii, hi_ii, lay_i.first, lay_i.last,
+                               prm.drift_form, 0.0, 0.0, prm.softening, prm.gradient_correction,
                                True, mag, visc, diag)
-        drag = prm.gamma_ad * ions.rho_n
-        ions.v_d[:] = mag[real_i] / drag
+        drag = np.multiply(prm.gamma_ad, ions.rho_n, out=work.get("drag", ni))
+        np.divide(mag[real_i], drag, out=ions.v_d)
         if prm.alpha_star > 0.0 or prm.beta_star > 0.0:
             v_rel = ions.v_d if prm.viscosity_on == "drift" else ions.v_n + ions.v_d
-            v_pred = lay_i.extend_velocity(v_rel)
-            mag_real = mag[real_i]          # the viscous pass leaves mag untouched
-            ambipolar.drift_kernel(zi, h_ii, m_i, rho_i_e, B_e, v_pred, c_e, lo_ii, hi_ii,
-                                   lay_i.first, lay_i.last, prm.drift_form, prm.alpha_star,
-                                   prm.beta_star, prm.softening, prm.gradient_correction,
-                                   False, mag, visc, diag)
+            (v_pred,) = lay_i.extended((v_rel,), (VECTOR,), (work.get("v_pred", n_ext_i),))
+            ambipolar.drift_kernel(*kernel_args, v_pred, c_e, lo_ii, hi_ii, lay_i.first,
+                                   lay_i.last, prm.drift_form, prm.alpha_star, prm.beta_star,
+                                   prm.softening, prm.gradient_correction, False, mag, visc, diag)
             d = diag[real_i]
-            ions.v_d[:] = (mag_real + visc[real_i] + d * ions.v_d) / (drag + d)
+            # (the viscous pass leaves mag untouched)
+            ions.v_d[:] = (mag[real_i] + visc[real_i] + d * ions.v_d) / (drag + d)
         if band.any():
             sigma_n = np.cumsum(neutrals.m) - 0.5 * neutrals.m
             sigma_i = np.interp(ions.z, neutrals.z, sigma_n)
             self._extrapolate_ion_bands(sigma_i, ions.v_d, band)
-        ions.v[:] = ions.v_n + ions.v_d
+        np.add(ions.v_n, ions.v_d, out=ions.v)
         if induction is not None:
             v_ind = {"ion": ions.v, "neutral": ions.v_n, "drift": ions.v_d}[induction]
-            dbdt = np.empty(zi.shape[0])
-            ambipolar.induction_kernel(zi, h_ii, m_i, rho_i_e, B_e, lay_i.extend_velocity(v_ind),
-                                       lo_ii, hi_ii, lay_i.first, lay_i.last,
-                                       prm.gradient_correction, dbdt)
+            (v_ind_e,) = lay_i.extended((v_ind,), (VECTOR,), (work.get("v_ind", n_ext_i),))
+            dbdt = work.get("dbdt", n_ext_i)
+            ambipolar.induction_kernel(zi, hinv_ii, vol_i, B_e, v_ind_e, lo_ii, hi_ii, lay_i.first,
+                                       lay_i.last, prm.gradient_correction, dbdt)
             ions.dBdt[:] = dbdt[real_i]
         return lay_i
 
@@ -233,19 +240,22 @@ class TwoFluid:
         (eq. 4), the drift interpolated to them, the drag (eq. 11) and the heating (eq. 28)."""
         prm = self.params
         lay_i = ion_layout
+        work = self._work
         neutrals.rho_i[:] = self.law(neutrals.rho)
-        zi = lay_i.extend_position(ions.z)
-        m_i, rho_i_e = lay_i.extend(ions.m), lay_i.extend(ions.rho_i)
+        n_ext_i = lay_i.n_ext
+        zi, vd_e = lay_i.extended((ions.z, ions.v_d), (POSITION, VECTOR), work.many(("zi", "vd_e"), n_ext_i))
 
         # -- drift at the neutrals, drag (eq. 11) and heating (eq. 28) --------------------
-        vd_e = lay_i.extend_velocity(ions.v_d)
         if prm.neutral_drift == "neville":
             ambipolar.neville_interpolate(neutrals.z, zi, vd_e, prm.neville_points, neutrals.v_d)
         else:
-            hxi = lay_i.extend(ions.h_x)
-            lo_n, hi_n = _ranges(neutrals.z, neutrals.h_x, zi, hxi)
-            ambipolar.shepard_interpolate(neutrals.z, neutrals.h_x, 0, neutrals.n, zi, hxi,
-                                          m_i / rho_i_e, vd_e, lo_n, hi_n, neutrals.v_d)
+            hxi, m_i, rho_i_e = lay_i.extended((ions.h_x, ions.m, ions.rho_i), (SCALAR, SCALAR, SCALAR),
+                                               work.many(("hxi", "m_i", "rho_i_e"), n_ext_i))
+            vol_i = np.divide(m_i, rho_i_e, out=work.get("vol_i", n_ext_i))      # V = m / rho_i
+            hinv_xi = np.divide(1.0, hxi, out=work.get("hinv_xi", n_ext_i))
+            lo_n, hi_n = _ranges(neutrals.z, neutrals.h_x, zi, hxi, work, "neutral_ion")
+            ambipolar.shepard_interpolate(neutrals.z, neutrals.h_x, 0, neutrals.n, zi, hinv_xi,
+                                          vol_i, vd_e, lo_n, hi_n, neutrals.v_d)
         neutrals.a_drag[:] = prm.gamma_ad * neutrals.rho_i * neutrals.v_d
         neutrals.heat_ad[:] = prm.gamma_ad * neutrals.rho_i * neutrals.v_d**2
 
