@@ -277,8 +277,13 @@ def force_kernel(z, v, m, h, hinv, rho, c, alpha, p_force_term, p_gas_term, left
                 if r >= radius and left_reach[ju] >= zi:
                     break
                 hinv_j = hinv[ju]
-                fi = NORM_1D * hinv_i * hinv_i * m4_dshape(r * hinv_i)
-                fj = NORM_1D * hinv_j * hinv_j * m4_dshape(r * hinv_j)
+                qi = r * hinv_i
+                qj = r * hinv_j
+                if qi >= SUPPORT and qj >= SUPPORT:    # walked past: a farther one reaches i
+                    j += 1
+                    continue
+                fi = NORM_1D * hinv_i * hinv_i * m4_dshape(qi)
+                fj = NORM_1D * hinv_j * hinv_j * m4_dshape(qj)
                 dv = vi - v[ju]
                 alpha_ij = 0.5 * (alphai + alpha[ju])
                 visc, mu = monaghan_pi(-r, dv, 0.5 * (hi + h[ju]), 0.5 * (ci + c[ju]),

@@ -1,4 +1,5 @@
-"""One and two Numba threads give the same answers (every particle gathers its own sums)."""
+"""One and two Numba threads give the same answers (every particle gathers its own sums, or
+the force sweep sums in fixed chunks whatever the thread count)."""
 
 import numba
 import numpy as np
@@ -6,7 +7,7 @@ import pytest
 
 from tests.helpers.runs import run_config
 
-#: Each particle's sums run in the same order on any thread count: identical to round-off.
+#: Every sum runs in the same order on any thread count: identical to round-off.
 THREAD_TOL = 1e-14
 
 

@@ -1,0 +1,117 @@
+"""The pair-once force sweep (``hydro.force_kernel``) against a direct all-pairs sum.
+
+The reference below is written independently of the kernel: for every particle it loops
+over all others, keeps the pairs with ``|z_ij| < 2 max(h_i, h_j)``, and adds eq. (12)'s
+grad-h pressure force, Monaghan's viscosity (eqs. 8-9) and the energy equation's terms,
+each from its own side. The particle set has a few particles with 40x the smoothing length
+of their neighbours, so that the sweep's contributions cross many chunk ends (its spill rows
+must grow) and its stopping rule is tested where one side's support is much wider.
+"""
+
+import numba
+import numpy as np
+import pytest
+
+from slabsph.kernels import NORM_1D
+from slabsph.neighbours import support_reach
+from slabsph.physics.hydro import FORCE_CHUNK, force_kernel
+
+BETA_OVER_ALPHA = 2.0
+EPS = 0.01
+
+
+def _dw(r, h):
+    """dW/dr of the M4 kernel, written out (not the package's polynomial)."""
+    q = r / h
+    if q < 1.0:
+        return NORM_1D / h**2 * (-3.0 * q + 2.25 * q * q)
+    if q < 2.0:
+        return NORM_1D / h**2 * (-0.75 * (2.0 - q) ** 2)
+    return 0.0
+
+
+def _reference(z, v, m, h, rho, c, alpha, p_force, p_gas):
+    n = z.shape[0]
+    acc, dudt, mu_max = np.zeros(n), np.zeros(n), np.zeros(n)
+    for i in range(n):
+        for j in range(n):
+            dz = z[i] - z[j]
+            r = abs(dz)
+            if j == i or r >= 2.0 * max(h[i], h[j]):
+                continue
+            s = np.sign(dz)
+            fi, fj = _dw(r, h[i]), _dw(r, h[j])
+            dv = v[i] - v[j]
+            hbar, cbar, rhobar = 0.5 * (h[i] + h[j]), 0.5 * (c[i] + c[j]), 0.5 * (rho[i] + rho[j])
+            a_ij = 0.5 * (alpha[i] + alpha[j])
+            mu = hbar * min(dv * dz, 0.0) / (dz * dz + EPS * hbar * hbar)
+            visc = (-a_ij * cbar * mu + BETA_OVER_ALPHA * a_ij * mu * mu) / rhobar
+            fbar = 0.5 * (fi + fj)
+            acc[i] -= m[j] * s * (p_force[i] * fi + p_force[j] * fj + visc * fbar)
+            dudt[i] += m[j] * s * dv * (p_gas[i] * fi + 0.5 * visc * fbar)
+            mu_max[i] = max(mu_max[i], -mu)
+    return acc, dudt, mu_max
+
+
+def _particles(n, seed=3):
+    rng = np.random.default_rng(seed)
+    z = np.sort(np.arange(n) + rng.uniform(-0.3, 0.3, n))
+    h = 1.2 * (1.0 + 0.3 * np.sin(z / 50.0))
+    for k in (FORCE_CHUNK - 3, 2 * FORCE_CHUNK + 1, n - 5):
+        h[k] *= 40.0          # wide supports across chunk ends
+    v = rng.normal(0.0, 0.3, n)
+    m = 1.0 + 0.1 * rng.uniform(size=n)
+    rho = 1.0 + 0.2 * rng.uniform(size=n)
+    c = 1.0 + 0.1 * rng.uniform(size=n)
+    alpha = rng.uniform(0.1, 1.0, n)
+    p_force = rng.uniform(0.5, 1.5, n)
+    p_gas = rng.uniform(0.5, 1.5, n)
+    return z, v, m, h, rho, c, alpha, p_force, p_gas
+
+
+def _sweep(fields, spill_width):
+    z, v, m, h, rho, c, alpha, p_force, p_gas = fields
+    n = z.shape[0]
+    right, left = np.empty(n), np.empty(n)
+    support_reach(z, h, right, left)
+    out = np.empty(n), np.empty(n), np.empty(n)
+    spill = np.zeros((3, -(-n // FORCE_CHUNK), spill_width))
+    need = force_kernel(z, v, m, h, 1.0 / h, rho, c, alpha, p_force, p_gas, left,
+                        BETA_OVER_ALPHA, EPS, n, *out, spill)
+    return need, out
+
+
+@pytest.fixture(scope="module")
+def fields():
+    return _particles(3 * FORCE_CHUNK + 100)
+
+
+def test_pair_once_sweep_matches_all_pairs(fields):
+    need, _ = _sweep(fields, 1)
+    assert need > 16, f"the test set should need wide spill rows, needed only {need}"
+    need_again, (acc, dudt, mu_max) = _sweep(fields, need)
+    assert need_again == need
+    ref = _reference(*fields)
+    for name, got, want in zip(("acc", "dudt", "mu_max"), (acc, dudt, mu_max), ref):
+        err = float(np.max(np.abs(got - want)) / np.max(np.abs(want)))
+        assert err < 1e-12, f"{name}: pair-once sweep differs from the all-pairs sum by {err:.2e}"
+
+
+def test_momentum_is_conserved_to_round_off(fields):
+    need, _ = _sweep(fields, 1)
+    _, (acc, _, _) = _sweep(fields, need)
+    m = fields[2]
+    total = float(abs(np.sum(m * acc)) / np.sum(m * np.abs(acc)))
+    assert total < 1e-14, f"sum m a / sum m |a| = {total:.2e}"
+
+
+@pytest.mark.skipif(numba.config.NUMBA_NUM_THREADS < 2, reason="needs 2 Numba threads")
+def test_sweep_is_the_same_on_one_and_two_threads(fields):
+    need, _ = _sweep(fields, 1)
+    results = {}
+    for threads in (1, 2):
+        numba.set_num_threads(threads)
+        results[threads] = _sweep(fields, need)[1]
+    numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
+    for name, a, b in zip(("acc", "dudt", "mu_max"), results[1], results[2]):
+        assert np.array_equal(a, b), f"{name}: 1 and 2 threads differ"
