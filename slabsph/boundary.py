@@ -31,6 +31,31 @@ from .kernels import SUPPORT
 SCALAR, VECTOR, POSITION = 0, 1, 2
 
 
+@njit(cache=True, inline="always")
+def _slot_source(k, n_left, n, mirror, zmin, zmax):
+    """``(src, sign, shift)`` of extended slot ``k``: it holds real particle ``src``, its
+    vectors times ``sign`` and its position times ``sign`` plus ``shift``."""
+    if k < n_left:
+        if mirror:
+            return n_left - 1 - k, -1.0, 2.0 * zmin
+        return n - n_left + k, 1.0, -(zmax - zmin)
+    if k < n_left + n:
+        return k - n_left, 1.0, 0.0
+    r = k - n_left - n
+    if mirror:
+        return n - 1 - r, -1.0, 2.0 * zmax
+    return r, 1.0, zmax - zmin
+
+
+@njit(cache=True, inline="always")
+def _imaged(x, parity, sign, shift):
+    if parity == VECTOR:
+        return sign * x
+    if parity == POSITION:
+        return sign * x + shift
+    return x
+
+
 @njit(cache=True, parallel=True)
 def extend_fields(reals, parity, n_left, n_right, mirror, zmin, zmax, outs):
     """Fill the extended arrays ``outs[f]`` (left ghosts, real particles, right ghosts) from
@@ -43,31 +68,26 @@ def extend_fields(reals, parity, n_left, n_right, mirror, zmin, zmax, outs):
     :data:`POSITION` also shifted.
     """
     n = reals[0].shape[0]
-    length = zmax - zmin
     n_fields = len(reals)
     for k in prange(n_left + n + n_right):
-        sign = 1.0
-        shift = 0.0
-        if k < n_left:
-            if mirror:
-                src, sign, shift = n_left - 1 - k, -1.0, 2.0 * zmin
-            else:
-                src, shift = n - n_left + k, -length
-        elif k < n_left + n:
-            src = k - n_left
-        else:
-            r = k - n_left - n
-            if mirror:
-                src, sign, shift = n - 1 - r, -1.0, 2.0 * zmax
-            else:
-                src, shift = r, length
+        src, sign, shift = _slot_source(k, n_left, n, mirror, zmin, zmax)
         for f in range(n_fields):
-            x = reals[f][src]
-            if parity[f] == VECTOR:
-                x = sign * x
-            elif parity[f] == POSITION:
-                x = sign * x + shift
-            outs[f][k] = x
+            outs[f][k] = _imaged(reals[f][src], parity[f], sign, shift)
+
+
+@njit(cache=True)
+def fill_ghost_slots(exts, parity, n_left, n, n_right, mirror, zmin, zmax):
+    """The ghost slots of extended arrays whose real slots are already filled, as
+    :func:`extend_fields` would fill them (serial: the ghosts are few)."""
+    n_fields = len(exts)
+    for k in range(n_left):
+        src, sign, shift = _slot_source(k, n_left, n, mirror, zmin, zmax)
+        for f in range(n_fields):
+            exts[f][k] = _imaged(exts[f][n_left + src], parity[f], sign, shift)
+    for k in range(n_left + n, n_left + n + n_right):
+        src, sign, shift = _slot_source(k, n_left, n, mirror, zmin, zmax)
+        for f in range(n_fields):
+            exts[f][k] = _imaged(exts[f][n_left + src], parity[f], sign, shift)
 
 
 class GhostLayout:
@@ -110,6 +130,13 @@ class GhostLayout:
             return
         extend_fields(tuple(reals), np.asarray(parity, dtype=np.int64), self.n_left, self.n_right,
                       self.mirror, self.zmin, self.zmax, tuple(outs))
+
+    def fill_ghosts(self, exts, parity) -> None:
+        """Fill the ghost slots of extended arrays whose real slots ``[first, last)`` already
+        hold the values (written there directly by a kernel)."""
+        if not self.is_identity:
+            fill_ghost_slots(tuple(exts), np.asarray(parity, dtype=np.int64), self.n_left, self.n,
+                             self.n_right, self.mirror, self.zmin, self.zmax)
 
     def extended(self, reals, parity, outs) -> tuple[np.ndarray, ...]:
         """The extended fields, to be read only: the real arrays themselves when there are

@@ -219,14 +219,14 @@ FORCE_CHUNK = 512
 
 @njit(cache=True, parallel=True, fastmath=FASTMATH)
 def force_kernel(z, v, m, h, hinv, rho, c, alpha, p_force_term, p_gas_term, left_reach,
-                 beta_over_alpha, eps, last, acc, dudt, mu_max, spill):
+                 beta_over_alpha, eps, first, last, acc, dudt, mu_max, spill):
     """Pressure + viscous acceleration (eq. 12) and adiabatic + viscous du/dt of each particle.
 
-    Extended inputs (ghosts included, sorted; the real particles end at ``last``):
+    Extended inputs (ghosts included, sorted; real particles in ``[first, last)``):
     ``p_force_term = (p + B^2/2 - P_ext) / (Omega rho^2)`` pushes (gas + magnetic, minus a
     constant external pressure at a free surface); ``p_gas_term = p / (Omega rho^2)`` enters
-    the first law; ``hinv = 1 / h``. Outputs are extended too (``acc``, ``dudt``,
-    ``mu_max``; only the real particles' entries are complete).
+    the first law; ``hinv = 1 / h``. Outputs (``acc``, ``dudt``, ``mu_max``) are indexed by
+    real particle (``i - first``); what the pairs give ghosts is dropped.
 
     Each pair is evaluated once: particle ``i`` walks right until neither its support nor
     any farther particle's (``left_reach`` of :func:`slabsph.neighbours.support_reach`)
@@ -246,10 +246,10 @@ def force_kernel(z, v, m, h, hinv, rho, c, alpha, p_force_term, p_gas_term, left
     for ch in prange(n_chunks):
         i0 = ch * FORCE_CHUNK
         i1 = min(i0 + FORCE_CHUNK, last)
-        for i in range(i0, i1):
-            acc[i] = 0.0
-            dudt[i] = 0.0
-            mu_max[i] = 0.0
+        for i in range(max(i0, first), i1):
+            acc[i - first] = 0.0
+            dudt[i - first] = 0.0
+            mu_max[i - first] = 0.0
         for k in range(width):
             spill[0, ch, k] = 0.0
             spill[1, ch, k] = 0.0
@@ -298,9 +298,11 @@ def force_kernel(z, v, m, h, hinv, rho, c, alpha, p_force_term, p_gas_term, left
                 acc_j = -mi * pair
                 dudt_j = -mi * dv * (p_gas_term[ju] * fj + 0.5 * half_visc)
                 if j < i1:
-                    acc[ju] += acc_j
-                    dudt[ju] += dudt_j
-                    mu_max[ju] = max(mu_max[ju], mu)
+                    if j >= first:
+                        kj = j - first
+                        acc[kj] += acc_j
+                        dudt[kj] += dudt_j
+                        mu_max[kj] = max(mu_max[kj], mu)
                 else:
                     k = j - i1
                     if k < width:
@@ -309,9 +311,11 @@ def force_kernel(z, v, m, h, hinv, rho, c, alpha, p_force_term, p_gas_term, left
                         spill[2, ch, k] = max(spill[2, ch, k], mu)
                     needed[ch] = max(needed[ch], k + 1)
                 j += 1
-            acc[iu] += a
-            dudt[iu] += du
-            mu_max[iu] = max(mu_max[iu], mumax)
+            if i >= first:
+                ki = i - first
+                acc[ki] += a
+                dudt[ki] += du
+                mu_max[ki] = max(mu_max[ki], mumax)
     need = 0
     for ch in range(n_chunks):
         need = max(need, needed[ch])
@@ -320,10 +324,11 @@ def force_kernel(z, v, m, h, hinv, rho, c, alpha, p_force_term, p_gas_term, left
     for ch in range(n_chunks):
         i1 = min(ch * FORCE_CHUNK + FORCE_CHUNK, last)
         for k in range(min(needed[ch], last - i1)):
-            j = i1 + k
-            acc[j] += spill[0, ch, k]
-            dudt[j] += spill[1, ch, k]
-            mu_max[j] = max(mu_max[j], spill[2, ch, k])
+            kj = i1 + k - first
+            if kj >= 0:
+                acc[kj] += spill[0, ch, k]
+                dudt[kj] += spill[1, ch, k]
+                mu_max[kj] = max(mu_max[kj], spill[2, ch, k])
     return need
 
 

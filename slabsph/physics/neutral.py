@@ -161,25 +161,25 @@ class NeutralHydro:
         """Pressure + viscous acceleration and du/dt (needs :meth:`density` first)."""
         lay = self.layout
         prm = self.params
-        n, n_ext = ps.n, lay.n_ext
+        n_ext = lay.n_ext
         z, v, m = lay.extended((ps.z, ps.v, ps.m), (POSITION, VECTOR, SCALAR),
                                self._work.many(("z", "v", "m"), n_ext))
-        terms = self._work.many(("p_force", "p_gas", "hinv"), n)
-        hydro.pressure_terms(ps.p, ps.B, ps.omega, ps.rho, ps.h, self.p_ext, *terms)
-        ext = lay.extended((ps.h, terms[2], ps.rho, ps.c, ps.alpha, terms[0], terms[1]), (SCALAR,) * 7,
-                           self._work.many(("h_ext", "hinv_ext", "rho_ext", "c_ext", "alpha_ext",
-                                            "p_force_ext", "p_gas_ext"), n_ext))
+        # the pressure terms go straight into the real slots of their extended arrays
+        p_force, p_gas, hinv = self._work.many(("p_force_ext", "p_gas_ext", "hinv_ext"), n_ext)
+        real = slice(lay.first, lay.last)
+        hydro.pressure_terms(ps.p, ps.B, ps.omega, ps.rho, ps.h, self.p_ext, p_force[real],
+                             p_gas[real], hinv[real])
+        lay.fill_ghosts((p_force, p_gas, hinv), (SCALAR,) * 3)
+        h, rho, c, alpha = lay.extended((ps.h, ps.rho, ps.c, ps.alpha), (SCALAR,) * 4,
+                                        self._work.many(("h_ext", "rho_ext", "c_ext", "alpha_ext"), n_ext))
+        ext = (h, hinv, rho, c, alpha, p_force, p_gas)
         right_reach, left_reach = self._work.many(("right_reach", "left_reach"), n_ext)
         support_reach(z, ext[0], right_reach, left_reach)
-        results = (ps.acc, ps.dudt, ps.mu_max)
-        out = results if lay.is_identity else self._work.many(("acc_ext", "dudt_ext", "mu_max_ext"), n_ext)
-        args = (z, v, m, *ext, left_reach, prm.beta_over_alpha, prm.eps, lay.last, *out)
+        args = (z, v, m, *ext, left_reach, prm.beta_over_alpha, prm.eps, lay.first, lay.last,
+                ps.acc, ps.dudt, ps.mu_max)
         need = hydro.force_kernel(*args, self._spill_buffer(lay.last, 0))
         if need > self._spill.shape[2]:        # a chunk reached farther than ever before
             hydro.force_kernel(*args, self._spill_buffer(lay.last, need))
-        if not lay.is_identity:
-            for dest, src in zip(results, out):
-                dest[:] = src[lay.first:lay.last]
         if self.eos.isothermal:
             ps.dudt[:] = 0.0
 

@@ -77,7 +77,7 @@ def _sweep(fields, spill_width):
     out = np.empty(n), np.empty(n), np.empty(n)
     spill = np.zeros((3, -(-n // FORCE_CHUNK), spill_width))
     need = force_kernel(z, v, m, h, 1.0 / h, rho, c, alpha, p_force, p_gas, left,
-                        BETA_OVER_ALPHA, EPS, n, *out, spill)
+                        BETA_OVER_ALPHA, EPS, 0, n, *out, spill)
     return need, out
 
 
