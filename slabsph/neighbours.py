@@ -11,8 +11,8 @@ no tree, no lists.
 * :func:`number_density_h` -- smoothing lengths that keep a fixed neighbour number,
   ``h = eta / n(h)`` with ``n = sum_s W(z_t - z_s, h)`` (Newton iteration), used for the
   ions and for the cross-species smoothing lengths (SPEC section 3);
-* :func:`support_reach` -- the running reach of the kernel supports, which bounds the
-  outward neighbour walks of the pair loops.
+* :func:`support_reach` (and its half :func:`left_support_reach`) -- the running reach of
+  the kernel supports, which bounds the outward neighbour walks of the pair loops.
 """
 
 from __future__ import annotations
@@ -79,19 +79,25 @@ def search_from(a, x, k, right):
 
 
 @njit(cache=True)
+def left_support_reach(z, h, left_reach):
+    """Running minimum of ``z_j - 2 h_j`` from the right over sorted particles: no particle
+    right of ``j`` reaches below ``left_reach[j]`` (all the pair-once force sweep needs)."""
+    run = np.inf
+    for j in range(z.shape[0] - 1, -1, -1):
+        run = min(run, z[j] - SUPPORT * h[j])
+        left_reach[j] = run
+
+
+@njit(cache=True)
 def support_reach(z, h, right_reach, left_reach):
     """Running maximum of ``z_j + 2 h_j`` from the left and minimum of ``z_j - 2 h_j`` from
     the right over sorted particles: no particle left of ``j`` reaches past
     ``right_reach[j]``, none right of ``j`` below ``left_reach[j]``."""
-    n = z.shape[0]
     run = -np.inf
-    for j in range(n):
+    for j in range(z.shape[0]):
         run = max(run, z[j] + SUPPORT * h[j])
         right_reach[j] = run
-    run = np.inf
-    for j in range(n - 1, -1, -1):
-        run = min(run, z[j] - SUPPORT * h[j])
-        left_reach[j] = run
+    left_support_reach(z, h, left_reach)
 
 
 @njit(cache=True, parallel=True)

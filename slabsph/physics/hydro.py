@@ -3,11 +3,11 @@
 The inputs are *extended*: the real particles, sorted by ``z``, occupy ``[first, last)``
 and ghost copies (periodic images or mirror images, built by :mod:`slabsph.boundary`)
 sit on either side. Kernels walk outward from each particle over its neighbours in the
-sorted array (no neighbour lists). The density solve gathers each particle's own sums; the force sweep evaluates each
-pair once and adds it to both particles, in fixed chunks whose contributions across a chunk
-end are merged afterwards. Neither has write conflicts in its ``prange`` loop, and both give
-the same answer on any number of threads. The hot loops use
-:data:`slabsph.kernels.FASTMATH` (reassociation and FMA contraction, NaN-safe).
+sorted array (no neighbour lists). The density solve gathers each particle's own sums;
+the force sweep evaluates each pair once and adds it to both particles, in fixed chunks
+whose contributions across a chunk end are merged afterwards. Neither has write conflicts
+in its ``prange`` loop, and both give the same answer on any number of threads. The hot
+loops use :data:`slabsph.kernels.FASTMATH` (reassociation and FMA contraction, NaN-safe).
 
 Equations (SPEC section 3; paper section II):
 
@@ -114,8 +114,9 @@ def density_h_kernel(z, m, v, first, last, eta, tol, max_iter, h, rho, omega, di
     ``S`` are carried from ``h`` to ``h + s`` by their Taylor series to ``s^2`` (with
     ``rho'''`` and ``S''`` of the same walk), again within ``O(s^3)``. Measured at that
     bound (Sod, jittered box): h and rho within ``tol / 20``, omega and div v within ``tol``.
-    From the previous step's ``h`` advanced with ``div v`` that is one walk, rarely two. ``n_iter`` counts the
-    walks (-1: no convergence); returns the number of particles that failed.
+    From the previous step's ``h`` advanced with ``div v`` that is one walk, rarely two.
+    ``n_iter`` counts the walks (-1: no convergence); returns the number of particles that
+    failed.
     """
     accept = 0.5 * tol ** (1.0 / 3.0)
     failed = 0
@@ -229,7 +230,7 @@ def force_kernel(z, v, m, h, hinv, rho, c, alpha, p_force_term, p_gas_term, left
     real particle (``i - first``); what the pairs give ghosts is dropped.
 
     Each pair is evaluated once: particle ``i`` walks right until neither its support nor
-    any farther particle's (``left_reach`` of :func:`slabsph.neighbours.support_reach`)
+    any farther particle's (``left_reach`` of :func:`slabsph.neighbours.left_support_reach`)
     reaches it, so every pair with ``|z_ij| < 2 max(h_i, h_j)`` is seen, and adds the
     antisymmetric pair force and each side's du/dt to both particles. The sweep runs over
     fixed chunks of :data:`FORCE_CHUNK` particles in parallel; a chunk's contributions to

@@ -28,7 +28,7 @@ from .. import arrays
 from ..boundary import POSITION, SCALAR, VECTOR, boundary_bands, extrapolate_linear
 from ..errors import SmoothingLengthError
 from ..kernels import SUPPORT
-from ..neighbours import support_reach
+from ..neighbours import left_support_reach
 from . import gravity, hydro
 
 _SWITCH_CODES = {"constant": 0, "morris_monaghan": 1, "cullen_dehnen": 2}
@@ -173,8 +173,8 @@ class NeutralHydro:
         h, rho, c, alpha = lay.extended((ps.h, ps.rho, ps.c, ps.alpha), (SCALAR,) * 4,
                                         self._work.many(("h_ext", "rho_ext", "c_ext", "alpha_ext"), n_ext))
         ext = (h, hinv, rho, c, alpha, p_force, p_gas)
-        right_reach, left_reach = self._work.many(("right_reach", "left_reach"), n_ext)
-        support_reach(z, ext[0], right_reach, left_reach)
+        left_reach = self._work.get("left_reach", n_ext)
+        left_support_reach(z, h, left_reach)
         args = (z, v, m, *ext, left_reach, prm.beta_over_alpha, prm.eps, lay.first, lay.last,
                 ps.acc, ps.dudt, ps.mu_max)
         need = hydro.force_kernel(*args, self._spill_buffer(lay.last, 0))

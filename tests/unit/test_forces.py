@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from slabsph.kernels import NORM_1D
-from slabsph.neighbours import support_reach
+from slabsph.neighbours import left_support_reach
 from slabsph.physics.hydro import FORCE_CHUNK, force_kernel
 
 BETA_OVER_ALPHA = 2.0
@@ -72,8 +72,8 @@ def _particles(n, seed=3):
 def _sweep(fields, spill_width):
     z, v, m, h, rho, c, alpha, p_force, p_gas = fields
     n = z.shape[0]
-    right, left = np.empty(n), np.empty(n)
-    support_reach(z, h, right, left)
+    left = np.empty(n)
+    left_support_reach(z, h, left)
     out = np.empty(n), np.empty(n), np.empty(n)
     spill = np.zeros((3, -(-n // FORCE_CHUNK), spill_width))
     need = force_kernel(z, v, m, h, 1.0 / h, rho, c, alpha, p_force, p_gas, left,
