@@ -13,8 +13,9 @@ pressure ``P_ext``, subtracted in the pressure terms (see :mod:`slabsph.physics.
 
 The ghosts make an *extended* particle list (left ghosts, the real particles, right
 ghosts, in increasing ``z``). As the real particles are sorted, a :class:`GhostLayout`
-is just the number of ghosts on each side and the kind of image; one Numba pass
-(:func:`extend_fields`) fills the extended copies of any number of fields.
+is just the number of ghosts on each side and the kind of image. Filling the extended
+copies of any number of fields is a contiguous copy of the real slots
+(:func:`copy_real_slots`) and one short pass over the ghost slots (:func:`fill_ghost_slots`).
 """
 
 from __future__ import annotations
@@ -27,7 +28,7 @@ from numba import njit, prange
 from .kernels import SUPPORT
 
 
-#: How :func:`extend_fields` copies a field into a ghost slot.
+#: How :func:`fill_ghost_slots` copies a field into a ghost slot.
 SCALAR, VECTOR, POSITION = 0, 1, 2
 
 
@@ -56,10 +57,28 @@ def _imaged(x, parity, sign, shift):
     return x
 
 
+#: Slots per parallel chunk of :func:`copy_real_slots`.
+_COPY_CHUNK = 16384
+
+
 @njit(cache=True, parallel=True)
-def extend_fields(reals, parity, n_left, n_right, mirror, zmin, zmax, outs):
-    """Fill the extended arrays ``outs[f]`` (left ghosts, real particles, right ghosts) from
-    the z-sorted real arrays ``reals[f]``, one pass over the slots for all fields.
+def copy_real_slots(reals, offset, outs):
+    """``outs[f][offset + i] = reals[f][i]`` for every field ``f``: the real slots of extended
+    arrays, in parallel chunks of contiguous (vectorised) copies."""
+    n = reals[0].shape[0]
+    n_fields = len(reals)
+    n_chunks = (n + _COPY_CHUNK - 1) // _COPY_CHUNK
+    for ch in prange(n_chunks):
+        lo = ch * _COPY_CHUNK
+        hi = min(lo + _COPY_CHUNK, n)
+        for f in range(n_fields):
+            outs[f][offset + lo:offset + hi] = reals[f][lo:hi]
+
+
+@njit(cache=True)
+def fill_ghost_slots(exts, parity, n_left, n, n_right, mirror, zmin, zmax):
+    """The ghost slots of extended arrays (left ghosts, real particles, right ghosts) whose
+    real slots are already filled (serial: the ghosts are few).
 
     Periodic images (``mirror`` false) copy the last ``n_left`` particles to the left
     (``z - L``) and the first ``n_right`` to the right (``z + L``); mirrors reflect the
@@ -67,18 +86,6 @@ def extend_fields(reals, parity, n_left, n_right, mirror, zmin, zmax, outs):
     ``parity[f]``: :data:`SCALAR` copied, :data:`VECTOR` sign-flipped by a mirror,
     :data:`POSITION` also shifted.
     """
-    n = reals[0].shape[0]
-    n_fields = len(reals)
-    for k in prange(n_left + n + n_right):
-        src, sign, shift = _slot_source(k, n_left, n, mirror, zmin, zmax)
-        for f in range(n_fields):
-            outs[f][k] = _imaged(reals[f][src], parity[f], sign, shift)
-
-
-@njit(cache=True)
-def fill_ghost_slots(exts, parity, n_left, n, n_right, mirror, zmin, zmax):
-    """The ghost slots of extended arrays whose real slots are already filled, as
-    :func:`extend_fields` would fill them (serial: the ghosts are few)."""
     n_fields = len(exts)
     for k in range(n_left):
         src, sign, shift = _slot_source(k, n_left, n, mirror, zmin, zmax)
@@ -94,7 +101,7 @@ class GhostLayout:
     """Extended particle list: ``n_left`` ghosts, the ``n`` real particles, ``n_right`` ghosts.
 
     Real particle ``i`` sits in slot ``first + i``; the ghost slots hold periodic images or
-    mirror images of the particles next to the walls (see :func:`extend_fields`).
+    mirror images of the particles next to the walls (see :func:`fill_ghost_slots`).
     """
 
     __slots__ = ("n", "n_left", "n_right", "mirror", "zmin", "zmax", "width")
@@ -128,8 +135,9 @@ class GhostLayout:
             for real, out in zip(reals, outs):
                 out[:self.n] = real
             return
-        extend_fields(tuple(reals), np.asarray(parity, dtype=np.int64), self.n_left, self.n_right,
-                      self.mirror, self.zmin, self.zmax, tuple(outs))
+        outs = tuple(outs)
+        copy_real_slots(tuple(reals), self.n_left, outs)
+        self.fill_ghosts(outs, parity)
 
     def fill_ghosts(self, exts, parity) -> None:
         """Fill the ghost slots of extended arrays whose real slots ``[first, last)`` already

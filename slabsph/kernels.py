@@ -70,6 +70,32 @@ def m4_h_moments(q):
 
 
 @njit(cache=True, inline="always")
+def m4_h_moments_masked(q):
+    """The moments of :func:`m4_h_moments` for any ``q >= 0`` (all zero from ``q = 2``),
+    branch-free: ``w = (2-q)_+^3/4 - (1-q)_+^3`` and its derivatives, with selects only. The
+    form of the vectorised offset sweeps, which evaluate a fixed number of neighbours per
+    particle whether or not they are inside the support."""
+    a = max(2.0 - q, 0.0)
+    b = max(1.0 - q, 0.0)
+    w = 0.25 * a * a * a - b * b * b
+    dw = 3.0 * b * b - 0.75 * a * a
+    d2w = 1.5 * a - 6.0 * b
+    d3w = (6.0 if q < 1.0 else 0.0) - (1.5 if q < SUPPORT else 0.0)
+    qd2w = q * d2w
+    qqd3w = q * q * d3w
+    return w, q * dw, q * qd2w, q * qqd3w, dw, qd2w, qqd3w
+
+
+@njit(cache=True, inline="always")
+def m4_dshape_masked(q):
+    """``w'(q)`` for any ``q >= 0`` (zero from ``q = 2``), branch-free (see
+    :func:`m4_h_moments_masked`)."""
+    a = max(2.0 - q, 0.0)
+    b = max(1.0 - q, 0.0)
+    return 3.0 * b * b - 0.75 * a * a
+
+
+@njit(cache=True, inline="always")
 def h_terms_from_moments(a0, a1, a2, a3, b0, b1, b2):
     r"""The h-derivative terms from the moments of :func:`m4_h_moments` (or their sums), in
     units of ``NORM_1D / h`` (``D = h d/dh``):

@@ -12,7 +12,9 @@ no tree, no lists.
   ``h = eta / n(h)`` with ``n = sum_s W(z_t - z_s, h)`` (Newton iteration), used for the
   ions and for the cross-species smoothing lengths (SPEC section 3);
 * :func:`support_reach` (and its half :func:`left_support_reach`) -- the running reach of
-  the kernel supports, which bounds the outward neighbour walks of the pair loops.
+  the kernel supports, which bounds the outward neighbour walks of the pair loops;
+* :func:`offsets_cover` -- whether a fixed number of index offsets holds every neighbour of
+  a chunk of particles, the width of the vectorised offset sweeps.
 """
 
 from __future__ import annotations
@@ -78,10 +80,32 @@ def search_from(a, x, k, right):
     return lo
 
 
+@njit(cache=True, inline="always", fastmath=FASTMATH)
+def offsets_cover(z, h, h_first, lo, hi, width, mutual, right_reach, left_reach):
+    """Whether every neighbour of every particle ``i`` in ``[lo, hi)`` of sorted ``z`` is at
+    most ``width`` places away: the particles ``i -+ (width + 1)`` are outside the support
+    ``2 h_i`` (``h[i - h_first]``) and, with ``mutual`` (pairs with ``|z_ij| < 2 max(h_i,
+    h_j)``), no particle from there outwards reaches back to ``z_i`` (the running reaches of
+    :func:`support_reach`, ``h_first = 0``). As ``z`` is sorted, nothing farther can be a
+    neighbour then. Needs ``lo > width`` and ``hi < len(z) - width - 1``; branch-free, so
+    the check vectorises."""
+    bad = 0
+    d = np.uintp(width + 1)
+    for i in range(lo, hi):
+        iu = np.uintp(i)
+        zi = z[iu]
+        radius = SUPPORT * h[iu - np.uintp(h_first)]
+        outside = z[iu + d] - zi >= radius and zi - z[iu - d] >= radius
+        if mutual:
+            outside = outside and left_reach[iu + d] >= zi and right_reach[iu - d] <= zi
+        bad += 0 if outside else 1
+    return bad == 0
+
+
 @njit(cache=True)
 def left_support_reach(z, h, left_reach):
     """Running minimum of ``z_j - 2 h_j`` from the right over sorted particles: no particle
-    right of ``j`` reaches below ``left_reach[j]`` (all the pair-once force sweep needs)."""
+    right of ``j`` reaches below ``left_reach[j]``."""
     run = np.inf
     for j in range(z.shape[0] - 1, -1, -1):
         run = min(run, z[j] - SUPPORT * h[j])

@@ -2,12 +2,18 @@
 
 The inputs are *extended*: the real particles, sorted by ``z``, occupy ``[first, last)``
 and ghost copies (periodic images or mirror images, built by :mod:`slabsph.boundary`)
-sit on either side. Kernels walk outward from each particle over its neighbours in the
-sorted array (no neighbour lists). The density solve gathers each particle's own sums;
-the force sweep evaluates each pair once and adds it to both particles, in fixed chunks
-whose contributions across a chunk end are merged afterwards. Neither has write conflicts
-in its ``prange`` loop, and both give the same answer on any number of threads. The hot
-loops use :data:`slabsph.kernels.FASTMATH` (reassociation and FMA contraction, NaN-safe).
+sit on either side. The neighbours are found in the sorted array itself (no neighbour
+lists). Both the density solve and the force sweep gather each particle's own sums, in
+fixed chunks of :data:`SWEEP_CHUNK` particles, so they have no write conflicts in their
+``prange`` loops and give the same answer on any number of threads.
+
+In 1D the neighbour number is nearly constant, so a chunk's neighbours usually all lie
+within a few places in index (:data:`MAX_OFFSET`): such a chunk takes a vectorised pass
+that sums a fixed number of offsets ``j = i -+ 1 .. width`` with a branch-free masked
+kernel (neighbours outside the support add zero); other chunks, the particles at the ends
+of the array and the few the density solve leaves unconverged walk outward over their
+neighbours one by one. The hot loops use :data:`slabsph.kernels.FASTMATH` (reassociation
+and FMA contraction, NaN-safe).
 
 Equations (SPEC section 3; paper section II):
 
@@ -26,7 +32,9 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
-from ..kernels import FASTMATH, NORM_1D, SUPPORT, h_terms_from_moments, m4_dshape, m4_h_moments
+from ..kernels import (FASTMATH, NORM_1D, SUPPORT, h_terms_from_moments, m4_dshape_masked, m4_h_moments,
+                       m4_h_moments_masked)
+from ..neighbours import offsets_cover
 
 
 @njit(cache=True, inline="always", fastmath=FASTMATH)
@@ -96,6 +104,159 @@ def density_at(i, z, m, v, h):
     return NORM_1D * hinv * s_w, -NORM_1D * hinv * hinv * s_h, NORM_1D * hinv * hinv * s_v
 
 
+#: Real particles per chunk of the offset sweeps (:func:`density_h_kernel`,
+#: :func:`force_kernel`); fixed, so that the result is the same on any number of threads.
+SWEEP_CHUNK = 256
+#: Widest neighbour offset of the vectorised sweeps (compiled for widths 2 and 3, inlined
+#: into the parallel kernels, where LLVM vectorises them; each width adds some 3 s to a cold
+#: compile): a chunk whose neighbours lie farther away in index walks
+#: each particle's neighbours instead. With eta = 1.2 (support 2.4 spacings) the width is 2
+#: where the spacing is regular and 3 where it varies.
+MAX_OFFSET = 3
+
+
+@njit(cache=True, inline="always")
+def _offset_range(z, h, h_first, i0, i1, mutual, right_reach, left_reach):
+    """``(lo, hi, width)``: the narrowest offset width from 2 to :data:`MAX_OFFSET` that holds
+    every neighbour of the particles ``[lo, hi)``, the part of the chunk ``[i0, i1)`` away from
+    the ends of the array by more than the width (:func:`slabsph.neighbours.offsets_cover`),
+    or ``(i0, i0, 0)`` if none does."""
+    n = z.shape[0]
+    for width in range(2, MAX_OFFSET + 1):
+        lo = max(i0, width + 1)
+        hi = max(lo, min(i1, n - width - 1))
+        if offsets_cover(z, h, h_first, lo, hi, width, mutual, right_reach, left_reach):
+            return lo, hi, width
+    return i0, i0, 0
+
+
+@njit(cache=True, inline="always", fastmath=FASTMATH)
+def _moments_at_offset(iu, d, zi, vi, hinv, z, m, v):
+    """The moments of :func:`slabsph.kernels.m4_h_moments_masked` of particle ``iu`` from its
+    neighbours ``iu -+ d``, weighted as in :func:`_density_sums` and summed."""
+    off = np.uintp(d)
+    jl = iu - off
+    w, x1, x2, x3, y0, y1, y2 = m4_h_moments_masked((zi - z[jl]) * hinv)
+    jr = iu + off
+    wr, x1r, x2r, x3r, y0r, y1r, y2r = m4_h_moments_masked((z[jr] - zi) * hinv)
+    ml = m[jl]
+    mr = m[jr]
+    mvl = ml * (vi - v[jl])                     # sign(z_ij) = +1
+    mvr = mr * (vi - v[jr])                     # sign(z_ij) = -1
+    return (ml * w + mr * wr, ml * x1 + mr * x1r, ml * x2 + mr * x2r, ml * x3 + mr * x3r,
+            mvl * y0 - mvr * y0r, mvl * y1 - mvr * y1r, mvl * y2 - mvr * y2r)
+
+
+@njit(cache=True, inline="always", fastmath=FASTMATH)
+def _offset_moments(z, m, v, iu, hinv, width):
+    """The moment sums of :func:`_density_sums` of particle ``iu`` over the fixed offsets
+    ``j = i -+ 1 .. width`` (masked kernel: neighbours outside the support add zero). With a
+    constant ``width`` (2 or 3) the offsets unroll into straight-line code and the loop over
+    particles that calls this vectorises."""
+    zi = z[iu]
+    vi = v[iu]
+    a0, a1, a2, a3, b0, b1, b2 = _moments_at_offset(iu, 1, zi, vi, hinv, z, m, v)
+    a0 += m[iu]            # w(0) = 1; the self term has no other moment
+    for d in (2, 3):        # unrolled, the offsets beyond the constant width dead
+        if d <= width:
+            c0, c1, c2, c3, e0, e1, e2 = _moments_at_offset(iu, d, zi, vi, hinv, z, m, v)
+            a0 += c0
+            a1 += c1
+            a2 += c2
+            a3 += c3
+            b0 += e0
+            b1 += e1
+            b2 += e2
+    return h_terms_from_moments(a0, a1, a2, a3, b0, b1, b2)
+
+
+@njit(cache=True, inline="always", fastmath=FASTMATH)
+def _halley_h(hi, hinv, eta_m, s_w, s_h, s_hh):
+    """Halley's update of ``h`` for the root of ``f(h) = rho(h) - eta m / h`` from the sums
+    at ``hi`` (Newton where Halley's denominator fails, a fixed-point step where ``f' <= 0``),
+    kept within a factor of 2 of ``hi``."""
+    rho_s = NORM_1D * hinv * s_w
+    drho_dh = -NORM_1D * hinv * hinv * s_h
+    d2rho = NORM_1D * hinv * hinv * hinv * s_hh
+    target = eta_m * hinv
+    f = rho_s - target
+    f1 = drho_dh + target * hinv
+    f2 = d2rho - 2.0 * target * hinv * hinv
+    denominator = 2.0 * f1 * f1 - f * f2
+    if f1 > 0.0 and denominator > 0.0:
+        hnew = hi - 2.0 * f * f1 / denominator
+    elif f1 > 0.0:
+        hnew = hi - f / f1
+    else:
+        hnew = 0.5 * hi * (1.0 + target / rho_s)
+    return min(max(hnew, 0.5 * hi), 2.0 * hi)
+
+
+@njit(cache=True, inline="always", fastmath=FASTMATH)
+def _store_solution(k, hi, hinv, step, s_w, s_h, s_hh, s_hhh, s_v, s_vh, s_vhh,
+                    h, rho, omega, divv):
+    """Carry the sums of the last walk (at ``hi``) to ``hi + step`` by their Taylor series to
+    second order in ``x = step / hi`` and store ``h, rho, Omega, div v`` of real particle ``k``."""
+    x = step * hinv
+    c1 = NORM_1D * hinv
+    rho_new = c1 * (s_w - x * (s_h - 0.5 * x * s_hh))
+    drho_new = -c1 * hinv * (s_h - x * (s_hh - 0.5 * x * s_hhh))
+    s_div = c1 * hinv * (s_v - x * (s_vh - 0.5 * x * s_vhh))
+    h_new = hi + step
+    om_rho = rho_new + h_new * drho_new          # Omega rho, one division for both:
+    inv = 1.0 / (om_rho * rho_new)
+    h[k] = h_new
+    rho[k] = rho_new
+    omega[k] = om_rho * om_rho * inv
+    divv[k] = -s_div * rho_new * inv
+
+
+@njit(cache=True, inline="always", fastmath=FASTMATH)
+def _solve_offsets(z, m, v, first, lo, hi, eta, accept, width, h, rho, omega, divv, n_iter):
+    """One vectorised pass of the h-solve over real particles ``[lo, hi)`` at their guesses,
+    summing the fixed offsets ``-+1 .. width`` (:func:`_offset_moments`): where the Halley
+    correction is already below ``accept h`` the solution is stored and ``n_iter = 1``, else
+    ``h`` keeps the guess and ``n_iter = 0`` (the walk of :func:`_solve_walk` takes over)."""
+    for i in range(lo, hi):
+        iu = np.uintp(i)
+        k = iu - np.uintp(first)
+        hk = h[k]
+        hinv = 1.0 / hk
+        s_w, s_h, s_hh, s_hhh, s_v, s_vh, s_vhh = _offset_moments(z, m, v, iu, hinv, width)
+        step = _halley_h(hk, hinv, eta * m[iu], s_w, s_h, s_hh) - hk
+        ok = abs(step) < accept * hk
+        _store_solution(k, hk, hinv, step if ok else 0.0, s_w, s_h, s_hh, s_hhh, s_v, s_vh,
+                        s_vhh, h, rho, omega, divv)
+        n_iter[k] = 1 if ok else 0
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def _solve_walk(z, m, v, i, k, eta, accept, max_iter, h, rho, omega, divv, n_iter):
+    """The h-solve of particle ``i`` (real index ``k``) from its guess ``h[k]`` by Halley walks
+    over its neighbours (:func:`_density_sums`); returns whether it converged."""
+    hi = h[k]
+    eta_m = eta * m[i]
+    it = 0
+    converged = False
+    s_w = s_h = s_hh = s_hhh = s_v = s_vh = s_vhh = step = 0.0
+    hinv = 1.0 / hi
+    while it < max_iter:
+        hinv = 1.0 / hi
+        s_w, s_h, s_hh, s_hhh, s_v, s_vh, s_vhh = _density_sums(i, z, m, v, hinv)
+        it += 1
+        step = _halley_h(hi, hinv, eta_m, s_w, s_h, s_hh) - hi
+        if abs(step) < accept * hi:
+            converged = True
+            break
+        hi += step
+    if not converged:
+        step = 0.0
+    _store_solution(k, hi, hinv, step, s_w, s_h, s_hh, s_hhh, s_v, s_vh, s_vhh,
+                    h, rho, omega, divv)
+    n_iter[k] = it if converged else -1
+    return converged
+
+
 @njit(cache=True, parallel=True, fastmath=FASTMATH)
 def density_h_kernel(z, m, v, first, last, eta, tol, max_iter, h, rho, omega, divv, n_iter):
     """Solve ``rho_i = sum_j m_j W(z_ij, h_i)`` with ``h_i = eta m_i / rho_i`` (eq. 3).
@@ -115,65 +276,33 @@ def density_h_kernel(z, m, v, first, last, eta, tol, max_iter, h, rho, omega, di
     ``rho'''`` and ``S''`` of the same walk), again within ``O(s^3)``. Measured at that
     bound (Sod, jittered box): h and rho within ``tol / 20``, omega and div v within ``tol``.
     From the previous step's ``h`` advanced with ``div v`` that is one walk, rarely two.
-    ``n_iter`` counts the walks (-1: no convergence); returns the number of particles that
-    failed.
+
+    The particles run in fixed chunks of :data:`SWEEP_CHUNK`. In a chunk whose neighbours
+    are at most :data:`MAX_OFFSET` places away at the guesses (:func:`_offset_range`) the
+    first walk is a vectorised pass over that fixed number of offsets
+    with the masked kernel (:func:`_solve_offsets`), and only the particles it leaves
+    unconverged, those at the ends of the array and those of wider chunks walk one by one
+    (:func:`_solve_walk`). ``n_iter`` counts the walks (-1: no convergence); returns the
+    number of particles that failed.
     """
     accept = 0.5 * tol ** (1.0 / 3.0)
-    failed = 0
-    for i in prange(first, last):
-        k = i - first
-        hi = h[k]
-        mi = m[i]
-        it = 0
-        converged = False
-        s_w = s_h = s_hh = s_hhh = s_v = s_vh = s_vhh = step = 0.0
-        hinv = 1.0 / hi
-        while it < max_iter:
-            hinv = 1.0 / hi
-            s_w, s_h, s_hh, s_hhh, s_v, s_vh, s_vhh = _density_sums(i, z, m, v, hinv)
-            rho_s = NORM_1D * hinv * s_w
-            drho_dh = -NORM_1D * hinv * hinv * s_h
-            d2rho = NORM_1D * hinv * hinv * hinv * s_hh
-            it += 1
-            target = eta * mi * hinv
-            f = rho_s - target
-            f1 = drho_dh + target * hinv
-            f2 = d2rho - 2.0 * target * hinv * hinv
-            denominator = 2.0 * f1 * f1 - f * f2
-            if f1 > 0.0 and denominator > 0.0:
-                hnew = hi - 2.0 * f * f1 / denominator
-            elif f1 > 0.0:
-                hnew = hi - f / f1
-            else:
-                hnew = 0.5 * hi * (1.0 + target / rho_s)
-            # keep each step within a factor of 2 (safeguard far from the root)
-            if hnew > 2.0 * hi:
-                hnew = 2.0 * hi
-            elif hnew < 0.5 * hi:
-                hnew = 0.5 * hi
-            step = hnew - hi
-            if abs(step) < accept * hi:
-                converged = True
-                break
-            hi = hnew
-        if not converged:
-            failed += 1
-            step = 0.0
-        # Taylor series in x = step / h of the walk's sums, to x^2 (errors O(x^3), see above)
-        x = step * hinv
-        c1 = NORM_1D * hinv
-        rho_new = c1 * (s_w - x * (s_h - 0.5 * x * s_hh))
-        drho_new = -c1 * hinv * (s_h - x * (s_hh - 0.5 * x * s_hhh))
-        s_div = c1 * hinv * (s_v - x * (s_vh - 0.5 * x * s_vhh))
-        h_new = hi + step
-        om_rho = rho_new + h_new * drho_new          # Omega rho, one division for both:
-        inv = 1.0 / (om_rho * rho_new)
-        h[k] = h_new
-        rho[k] = rho_new
-        omega[k] = om_rho * om_rho * inv
-        n_iter[k] = it if converged else -1
-        divv[k] = -s_div * rho_new * inv
-    return failed
+    n = z.shape[0]
+    n_chunks = (last - first + SWEEP_CHUNK - 1) // SWEEP_CHUNK
+    failed = np.zeros(max(n_chunks, 1), dtype=np.int64)
+    for ch in prange(n_chunks):
+        i0 = first + ch * SWEEP_CHUNK
+        i1 = min(i0 + SWEEP_CHUNK, last)
+        lo, hi, width = _offset_range(z, h, first, i0, i1, False, z, z)
+        if width == 2:
+            _solve_offsets(z, m, v, first, lo, hi, eta, accept, 2, h, rho, omega, divv, n_iter)
+        elif width == 3:
+            _solve_offsets(z, m, v, first, lo, hi, eta, accept, 3, h, rho, omega, divv, n_iter)
+        for i in range(i0, i1):
+            k = i - first
+            if i < lo or i >= hi or n_iter[k] == 0:
+                if not _solve_walk(z, m, v, i, k, eta, accept, max_iter, h, rho, omega, divv, n_iter):
+                    failed[ch] += 1
+    return failed.sum()
 
 
 @njit(cache=True, parallel=True)
@@ -213,124 +342,132 @@ def monaghan_pi(dz, dv, hbar, cbar, rhobar, alpha, beta, eps):
     return pi, mu_pos
 
 
-#: Particles per chunk of the pair sweep of :func:`force_kernel`; fixed, so that the order of
-#: every sum, and hence the result, is the same on any number of threads.
-FORCE_CHUNK = 512
+@njit(cache=True, inline="always", fastmath=FASTMATH)
+def _pair_rates(dz, side, hinv_i, hinv_j, hbar, cbar, rhobar, alpha_ij, beta_over_alpha, eps,
+                dv, mj, pti, ptj, pgi):
+    """What neighbour ``j`` gives particle ``i``: ``(m_j dv_i/dt, m_j du_i/dt, mu_ij)`` of
+    eq. (12) and the energy equation, with ``dz = z_i - z_j``, ``side = sign(dz)``,
+    ``pt = (p + B^2/2 - P_ext)/(Omega rho^2)``, ``pg = p/(Omega rho^2)`` and Monaghan's
+    viscosity (eqs. 8-9). Branch-free: a pair outside both supports gives zeros."""
+    r = side * dz
+    qi = r * hinv_i
+    qj = r * hinv_j
+    fi = NORM_1D * hinv_i * hinv_i * m4_dshape_masked(qi)      # dW/dr (h_i) <= 0
+    fj = NORM_1D * hinv_j * hinv_j * m4_dshape_masked(qj)
+    visc, mu = monaghan_pi(dz, dv, hbar, cbar, rhobar, alpha_ij, beta_over_alpha * alpha_ij, eps)
+    half_visc = 0.5 * visc * (fi + fj)
+    pair = pti * fi + ptj * fj + half_visc
+    mu = mu if min(qi, qj) < SUPPORT else 0.0
+    return -side * mj * pair, side * mj * dv * (pgi * fi + 0.5 * half_visc), mu
+
+
+@njit(cache=True, inline="always", fastmath=FASTMATH)
+def _neighbour_rates(i, j, side, z, v, m, h, hinv, rho, c, alpha, pt, pg, beta_over_alpha, eps):
+    """:func:`_pair_rates` of extended particles ``i`` and ``j`` (``side = sign(z_i - z_j)``)."""
+    return _pair_rates(z[i] - z[j], side, hinv[i], hinv[j], 0.5 * (h[i] + h[j]), 0.5 * (c[i] + c[j]),
+                       0.5 * (rho[i] + rho[j]), 0.5 * (alpha[i] + alpha[j]), beta_over_alpha, eps,
+                       v[i] - v[j], m[j], pt[i], pt[j], pg[i])
+
+
+@njit(cache=True, inline="always", fastmath=FASTMATH)
+def _offset_rates(iu, d, z, v, m, h, hinv, rho, c, alpha, pt, pg, beta_over_alpha, eps):
+    """:func:`_neighbour_rates` of particle ``iu`` from its neighbours ``iu -+ d``, summed."""
+    off = np.uintp(d)
+    a_l, du_l, mu_l = _neighbour_rates(iu, iu - off, 1.0, z, v, m, h, hinv, rho, c, alpha, pt, pg,
+                                       beta_over_alpha, eps)
+    a_r, du_r, mu_r = _neighbour_rates(iu, iu + off, -1.0, z, v, m, h, hinv, rho, c, alpha, pt, pg,
+                                       beta_over_alpha, eps)
+    return a_l + a_r, du_l + du_r, max(mu_l, mu_r)
+
+
+@njit(cache=True, inline="always", fastmath=FASTMATH)
+def _forces_offsets(z, v, m, h, hinv, rho, c, alpha, pt, pg, beta_over_alpha, eps, first, lo, hi,
+                    width, acc, dudt, mu_max):
+    """The rates of the particles ``[lo, hi)`` from their neighbours at the fixed offsets
+    ``-+1 .. width``. With a constant ``width`` (2 or 3) the offsets unroll into straight-line
+    code and the loop over the particles vectorises (an offset loop of 4 would not unroll)."""
+    for i in range(lo, hi):
+        iu = np.uintp(i)
+        a, du, mumax = _offset_rates(iu, 1, z, v, m, h, hinv, rho, c, alpha, pt, pg,
+                                     beta_over_alpha, eps)
+        for d in (2, 3):               # unrolled, the offsets beyond the constant width dead
+            if d <= width:
+                da, ddu, mu = _offset_rates(iu, d, z, v, m, h, hinv, rho, c, alpha, pt, pg,
+                                            beta_over_alpha, eps)
+                a += da
+                du += ddu
+                mumax = max(mumax, mu)
+        k = iu - np.uintp(first)
+        acc[k] = a
+        dudt[k] = du
+        mu_max[k] = mumax
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def _forces_walk(z, v, m, h, hinv, rho, c, alpha, pt, pg, right_reach, left_reach,
+                 beta_over_alpha, eps, i, k, acc, dudt, mu_max):
+    """The rates of particle ``i`` (real index ``k``) from a walk outward over its neighbours,
+    each way until neither its support nor any farther particle's reaches it."""
+    n = z.shape[0]
+    zi = z[i]
+    radius = SUPPORT * h[i]
+    a = du = mumax = 0.0
+    j = i - 1
+    while j >= 0 and not (zi - z[j] >= radius and right_reach[j] <= zi):
+        da, ddu, mu = _neighbour_rates(i, j, 1.0, z, v, m, h, hinv, rho, c, alpha, pt, pg,
+                                       beta_over_alpha, eps)
+        a += da
+        du += ddu
+        mumax = max(mumax, mu)
+        j -= 1
+    j = i + 1
+    while j < n and not (z[j] - zi >= radius and left_reach[j] >= zi):
+        da, ddu, mu = _neighbour_rates(i, j, -1.0, z, v, m, h, hinv, rho, c, alpha, pt, pg,
+                                       beta_over_alpha, eps)
+        a += da
+        du += ddu
+        mumax = max(mumax, mu)
+        j += 1
+    acc[k] = a
+    dudt[k] = du
+    mu_max[k] = mumax
 
 
 @njit(cache=True, parallel=True, fastmath=FASTMATH)
-def force_kernel(z, v, m, h, hinv, rho, c, alpha, p_force_term, p_gas_term, left_reach,
-                 beta_over_alpha, eps, first, last, acc, dudt, mu_max, spill):
+def force_kernel(z, v, m, h, hinv, rho, c, alpha, p_force_term, p_gas_term, right_reach,
+                 left_reach, beta_over_alpha, eps, first, last, acc, dudt, mu_max):
     """Pressure + viscous acceleration (eq. 12) and adiabatic + viscous du/dt of each particle.
 
     Extended inputs (ghosts included, sorted; real particles in ``[first, last)``):
     ``p_force_term = (p + B^2/2 - P_ext) / (Omega rho^2)`` pushes (gas + magnetic, minus a
     constant external pressure at a free surface); ``p_gas_term = p / (Omega rho^2)`` enters
-    the first law; ``hinv = 1 / h``. Outputs (``acc``, ``dudt``, ``mu_max``) are indexed by
-    real particle (``i - first``); what the pairs give ghosts is dropped.
+    the first law; ``hinv = 1 / h``; ``right_reach, left_reach`` are the running reaches of
+    the supports (:func:`slabsph.neighbours.support_reach`). Outputs (``acc``, ``dudt``,
+    ``mu_max``) are indexed by real particle (``i - first``).
 
-    Each pair is evaluated once: particle ``i`` walks right until neither its support nor
-    any farther particle's (``left_reach`` of :func:`slabsph.neighbours.left_support_reach`)
-    reaches it, so every pair with ``|z_ij| < 2 max(h_i, h_j)`` is seen, and adds the
-    antisymmetric pair force and each side's du/dt to both particles. The sweep runs over
-    fixed chunks of :data:`FORCE_CHUNK` particles in parallel; a chunk's contributions to
-    particles beyond its end go to its row of ``spill`` (3, chunks, width), added after the
-    parallel loop in chunk order, so no two threads write one element and the sums' order
-    does not depend on the thread count. Returns the spill width the sweep needed: if it
-    exceeds ``spill.shape[2]`` the outputs are incomplete and the call must be repeated with
-    a wider ``spill``.
+    Each particle gathers its own rates from every pair with ``|z_ij| < 2 max(h_i, h_j)``,
+    so there are no write conflicts and the result is the same on any number of threads.
+    The particles run in fixed chunks of :data:`SWEEP_CHUNK`: in a chunk whose pairs are at
+    most :data:`MAX_OFFSET` places apart (:func:`_offset_range`) a vectorised pass sums a
+    fixed number of offsets with the masked kernel (:func:`_forces_offsets`); the particles
+    of wider chunks and those at the ends of the array walk (:func:`_forces_walk`).
     """
-    n = z.shape[0]
-    width = spill.shape[2]
-    n_chunks = (last + FORCE_CHUNK - 1) // FORCE_CHUNK
-    needed = np.zeros(n_chunks, dtype=np.int64)
+    n_chunks = (last - first + SWEEP_CHUNK - 1) // SWEEP_CHUNK
     for ch in prange(n_chunks):
-        i0 = ch * FORCE_CHUNK
-        i1 = min(i0 + FORCE_CHUNK, last)
-        for i in range(max(i0, first), i1):
-            acc[i - first] = 0.0
-            dudt[i - first] = 0.0
-            mu_max[i - first] = 0.0
-        for k in range(width):
-            spill[0, ch, k] = 0.0
-            spill[1, ch, k] = 0.0
-            spill[2, ch, k] = 0.0
+        i0 = first + ch * SWEEP_CHUNK
+        i1 = min(i0 + SWEEP_CHUNK, last)
+        lo, hi, width = _offset_range(z, h, 0, i0, i1, True, right_reach, left_reach)
+        if width == 2:
+            _forces_offsets(z, v, m, h, hinv, rho, c, alpha, p_force_term, p_gas_term,
+                            beta_over_alpha, eps, first, lo, hi, 2, acc, dudt, mu_max)
+        elif width == 3:
+            _forces_offsets(z, v, m, h, hinv, rho, c, alpha, p_force_term, p_gas_term,
+                            beta_over_alpha, eps, first, lo, hi, 3, acc, dudt, mu_max)
         for i in range(i0, i1):
-            iu = np.uintp(i)
-            zi = z[iu]
-            vi = v[iu]
-            mi = m[iu]
-            hi = h[iu]
-            ci = c[iu]
-            rhoi = rho[iu]
-            alphai = alpha[iu]
-            hinv_i = hinv[iu]
-            radius = SUPPORT * hi
-            pti = p_force_term[iu]
-            pgi = p_gas_term[iu]
-            a = 0.0
-            du = 0.0
-            mumax = 0.0
-            j = i + 1
-            while j < n:
-                ju = np.uintp(j)
-                r = z[ju] - zi                      # z_i < z_j: sign(z_i - z_j) = -1
-                if r >= radius and left_reach[ju] >= zi:
-                    break
-                hinv_j = hinv[ju]
-                qi = r * hinv_i
-                qj = r * hinv_j
-                if qi >= SUPPORT and qj >= SUPPORT:    # walked past: a farther one reaches i
-                    j += 1
-                    continue
-                fi = NORM_1D * hinv_i * hinv_i * m4_dshape(qi)
-                fj = NORM_1D * hinv_j * hinv_j * m4_dshape(qj)
-                dv = vi - v[ju]
-                alpha_ij = 0.5 * (alphai + alpha[ju])
-                visc, mu = monaghan_pi(-r, dv, 0.5 * (hi + h[ju]), 0.5 * (ci + c[ju]),
-                                       0.5 * (rhoi + rho[ju]), alpha_ij,
-                                       beta_over_alpha * alpha_ij, eps)
-                half_visc = 0.5 * visc * (fi + fj)
-                pair = pti * fi + p_force_term[ju] * fj + half_visc    # symmetric in i, j
-                mj = m[ju]
-                a += mj * pair
-                du -= mj * dv * (pgi * fi + 0.5 * half_visc)
-                mumax = max(mumax, mu)
-                acc_j = -mi * pair
-                dudt_j = -mi * dv * (p_gas_term[ju] * fj + 0.5 * half_visc)
-                if j < i1:
-                    if j >= first:
-                        kj = j - first
-                        acc[kj] += acc_j
-                        dudt[kj] += dudt_j
-                        mu_max[kj] = max(mu_max[kj], mu)
-                else:
-                    k = j - i1
-                    if k < width:
-                        spill[0, ch, k] += acc_j
-                        spill[1, ch, k] += dudt_j
-                        spill[2, ch, k] = max(spill[2, ch, k], mu)
-                    needed[ch] = max(needed[ch], k + 1)
-                j += 1
-            if i >= first:
-                ki = i - first
-                acc[ki] += a
-                dudt[ki] += du
-                mu_max[ki] = max(mu_max[ki], mumax)
-    need = 0
-    for ch in range(n_chunks):
-        need = max(need, needed[ch])
-    if need > width:
-        return need
-    for ch in range(n_chunks):
-        i1 = min(ch * FORCE_CHUNK + FORCE_CHUNK, last)
-        for k in range(min(needed[ch], last - i1)):
-            kj = i1 + k - first
-            if kj >= 0:
-                acc[kj] += spill[0, ch, k]
-                dudt[kj] += spill[1, ch, k]
-                mu_max[kj] = max(mu_max[kj], spill[2, ch, k])
-    return need
+            if i < lo or i >= hi:
+                _forces_walk(z, v, m, h, hinv, rho, c, alpha, p_force_term, p_gas_term,
+                             right_reach, left_reach, beta_over_alpha, eps, i, i - first,
+                             acc, dudt, mu_max)
 
 
 @njit(cache=True, parallel=True)
@@ -345,11 +482,11 @@ def viscosity_switch_kernel(alpha, divv, divv_old, h, c, dt, have_history,
     otherwise decays towards it on ``tau = h / (decay c)``. ``tau`` uses the local sound speed.
     """
     for i in prange(alpha.shape[0]):
-        tau = h[i] / (decay * c[i]) if c[i] > 0.0 else np.inf
+        inv_tau = decay * c[i] / h[i]          # 1 / tau; 0 (no decay) where c = 0
         if scheme == 1:
             src = max(-divv[i], 0.0)
-            rate = 1.0 / tau + src
-            eq = (alpha_min / tau + src * alpha_max) / rate if rate > 0.0 else alpha[i]
+            rate = inv_tau + src
+            eq = (alpha_min * inv_tau + src * alpha_max) / rate if rate > 0.0 else alpha[i]
             a = eq + (alpha[i] - eq) * np.exp(-rate * dt)
         else:
             a_src = 0.0
@@ -363,7 +500,7 @@ def viscosity_switch_kernel(alpha, divv, divv_old, h, c, dt, have_history,
             if alpha[i] < loc:
                 a = loc
             else:
-                a = loc + (alpha[i] - loc) * np.exp(-dt / tau)
+                a = loc + (alpha[i] - loc) * np.exp(-dt * inv_tau)
         if a < alpha_min:
             a = alpha_min
         if a > alpha_max:

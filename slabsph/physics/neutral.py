@@ -28,7 +28,7 @@ from .. import arrays
 from ..boundary import POSITION, SCALAR, VECTOR, boundary_bands, extrapolate_linear
 from ..errors import SmoothingLengthError
 from ..kernels import SUPPORT
-from ..neighbours import left_support_reach
+from ..neighbours import support_reach
 from . import gravity, hydro
 
 _SWITCH_CODES = {"constant": 0, "morris_monaghan": 1, "cullen_dehnen": 2}
@@ -74,8 +74,8 @@ class NeutralHydro:
         self.G = G
         self.cooling = cooling
         self.layout = None
+        self._extended_zvm = None
         self._work = arrays.WorkBuffers()
-        self._spill = np.zeros((3, 1, 16))
 
     def evaluate(self, ps, coupling=None) -> None:
         """Every rate of the neutrals at their current positions, velocities, energies.
@@ -111,15 +111,6 @@ class NeutralHydro:
             ps.dudt += ps.heat_ad
 
     # -- density -------------------------------------------------------------------
-    def _spill_buffer(self, last: int, width: int) -> np.ndarray:
-        """The force sweep's per-chunk spill rows (:func:`slabsph.physics.hydro.force_kernel`)
-        for ``last`` particles, at least ``width`` wide; reused between steps."""
-        chunks = -(-last // hydro.FORCE_CHUNK)
-        spill = self._spill
-        if spill.shape[1] < chunks or spill.shape[2] < width:
-            spill = self._spill = np.zeros((3, int(1.25 * chunks) + 1, max(spill.shape[2], 2 * width)))
-        return spill
-
     def density(self, ps) -> None:
         """Summation density and h of every particle, plus grad-h factor and div v."""
         ps.sort_by_position()
@@ -150,6 +141,7 @@ class NeutralHydro:
                 f"h-rho iteration did not converge for particle id {int(ps.ids[bad])} at "
                 f"z = {ps.z[bad]:.6g} within {prm.h_max_iter} iterations")
         self.layout = lay
+        self._extended_zvm = (z, v, m)
         self.eos.pressure_and_sound_speed(ps.rho, ps.u, ps.p, ps.c)
         if self.ideal_mhd:
             np.multiply(ps.b_per_rho, ps.rho, out=ps.B)
@@ -158,12 +150,12 @@ class NeutralHydro:
 
     # -- forces --------------------------------------------------------------------
     def forces(self, ps) -> None:
-        """Pressure + viscous acceleration and du/dt (needs :meth:`density` first)."""
+        """Pressure + viscous acceleration and du/dt, right after :meth:`density` (whose
+        layout and extended positions, velocities and masses it uses)."""
         lay = self.layout
         prm = self.params
         n_ext = lay.n_ext
-        z, v, m = lay.extended((ps.z, ps.v, ps.m), (POSITION, VECTOR, SCALAR),
-                               self._work.many(("z", "v", "m"), n_ext))
+        z, v, m = self._extended_zvm
         # the pressure terms go straight into the real slots of their extended arrays
         p_force, p_gas, hinv = self._work.many(("p_force_ext", "p_gas_ext", "hinv_ext"), n_ext)
         real = slice(lay.first, lay.last)
@@ -173,13 +165,10 @@ class NeutralHydro:
         h, rho, c, alpha = lay.extended((ps.h, ps.rho, ps.c, ps.alpha), (SCALAR,) * 4,
                                         self._work.many(("h_ext", "rho_ext", "c_ext", "alpha_ext"), n_ext))
         ext = (h, hinv, rho, c, alpha, p_force, p_gas)
-        left_reach = self._work.get("left_reach", n_ext)
-        left_support_reach(z, h, left_reach)
-        args = (z, v, m, *ext, left_reach, prm.beta_over_alpha, prm.eps, lay.first, lay.last,
-                ps.acc, ps.dudt, ps.mu_max)
-        need = hydro.force_kernel(*args, self._spill_buffer(lay.last, 0))
-        if need > self._spill.shape[2]:        # a chunk reached farther than ever before
-            hydro.force_kernel(*args, self._spill_buffer(lay.last, need))
+        right_reach, left_reach = self._work.many(("right_reach", "left_reach"), n_ext)
+        support_reach(z, h, right_reach, left_reach)
+        hydro.force_kernel(z, v, m, *ext, right_reach, left_reach, prm.beta_over_alpha, prm.eps,
+                           lay.first, lay.last, ps.acc, ps.dudt, ps.mu_max)
         if self.eos.isothermal:
             ps.dudt[:] = 0.0
 

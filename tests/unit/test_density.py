@@ -47,3 +47,62 @@ def test_bias_at_fixed_h():
     rho, _, _ = density_at(10 + n // 2, z, m, np.zeros_like(z), 1.2 * dx)
     bias = rho / 2.0 - 1.0
     assert abs(bias - 0.00180) < BIAS_TOL, f"fixed-h density bias {100 * bias:.4f}% vs 0.180% (SPEC)"
+
+
+#: Particles at each end of the array that are inputs only (ghosts).
+GHOSTS = 8
+
+
+def _solve_random_set(n, seed=5):
+    """A jittered set with varying masses and velocities. The guesses are the solution (of a
+    first solve) 1e-4 off, as the drift predicts them, so that the vectorised pass accepts
+    them, except for a few 30x too wide, whose chunks walk."""
+    from slabsph.physics.hydro import SWEEP_CHUNK, density_h_kernel
+
+    rng = np.random.default_rng(seed)
+    z = np.sort(np.arange(n) + rng.uniform(-0.3, 0.3, n))
+    m = 1.0 + 0.3 * np.sin(z / 40.0)
+    v = rng.normal(0.0, 0.3, n)
+    out = np.empty(n - 2 * GHOSTS), np.empty(n - 2 * GHOSTS), np.empty(n - 2 * GHOSTS)
+    n_iter = np.empty(n - 2 * GHOSTS, dtype=np.int64)
+    h = np.full(n - 2 * GHOSTS, 1.2)
+    density_h_kernel(z, m, v, GHOSTS, n - GHOSTS, 1.2, 1e-12, 60, h, *out, n_iter)
+    h *= 1.0 + 1e-4 * rng.uniform(-1.0, 1.0, h.shape[0])
+    for k in (SWEEP_CHUNK + 3, 3 * SWEEP_CHUNK - 1):
+        h[k] *= 30.0
+    guess = h.copy()
+    failed = density_h_kernel(z, m, v, GHOSTS, n - GHOSTS, 1.2, 1e-8, 60, h, *out, n_iter)
+    return z, m, v, guess, h, out, n_iter, failed
+
+
+def test_vectorised_and_walked_solves_satisfy_eq3():
+    from numba import njit
+
+    from slabsph.physics.hydro import SWEEP_CHUNK, _offset_range
+
+    n = 5 * SWEEP_CHUNK + 2 * GHOSTS
+    z, m, v, guess, h, (rho, omega, divv), n_iter, failed = _solve_random_set(n)
+    assert failed == 0
+
+    @njit
+    def widths(z, guess):
+        out = []
+        for i0 in range(GHOSTS, n - GHOSTS, SWEEP_CHUNK):
+            out.append(_offset_range(z, guess, GHOSTS, i0, min(i0 + SWEEP_CHUNK, n - GHOSTS), False, z, z)[2])
+        return out
+
+    w = widths(z, guess)
+    assert 0 in w and any(x > 0 for x in w), f"chunk offset widths {w}"
+    assert np.mean(n_iter == 1) > 0.5, f"walks per particle {np.bincount(n_iter)}"
+    worst = dict(rho=0.0, h=0.0, omega=0.0, divv=0.0)
+    scale_divv = float(np.max(np.abs(divv)))
+    for k in range(h.shape[0]):
+        i = k + GHOSTS
+        rho_d, drho_d, s_d = density_at(i, z, m, v, h[k])
+        omega_d = 1.0 + h[k] / rho_d * drho_d
+        worst["rho"] = max(worst["rho"], abs(rho[k] / rho_d - 1.0))
+        worst["h"] = max(worst["h"], abs(h[k] * rho_d / (1.2 * m[i]) - 1.0))
+        worst["omega"] = max(worst["omega"], abs(omega[k] / omega_d - 1.0))
+        worst["divv"] = max(worst["divv"], abs(divv[k] + s_d / (omega_d * rho_d)) / scale_divv)
+    for name, err in worst.items():
+        assert err < 1e-8, f"{name}: largest error against a direct sum at the solved h {err:.2e}"

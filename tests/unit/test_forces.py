@@ -1,11 +1,12 @@
-"""The pair-once force sweep (``hydro.force_kernel``) against a direct all-pairs sum.
+"""The force sweep (``hydro.force_kernel``) against a direct all-pairs sum.
 
 The reference below is written independently of the kernel: for every particle it loops
 over all others, keeps the pairs with ``|z_ij| < 2 max(h_i, h_j)``, and adds eq. (12)'s
 grad-h pressure force, Monaghan's viscosity (eqs. 8-9) and the energy equation's terms,
 each from its own side. The particle set has a few particles with 40x the smoothing length
-of their neighbours, so that the sweep's contributions cross many chunk ends (its spill rows
-must grow) and its stopping rule is tested where one side's support is much wider.
+of their neighbours: their chunks (and those their supports reach) take the neighbour walk,
+the others the vectorised fixed-offset pass, and the walk's stopping rule is tested where
+one side's support is much wider.
 """
 
 import numba
@@ -13,8 +14,10 @@ import numpy as np
 import pytest
 
 from slabsph.kernels import NORM_1D
-from slabsph.neighbours import left_support_reach
-from slabsph.physics.hydro import FORCE_CHUNK, force_kernel
+from numba import njit
+
+from slabsph.neighbours import support_reach
+from slabsph.physics.hydro import SWEEP_CHUNK, _offset_range, force_kernel
 
 BETA_OVER_ALPHA = 2.0
 EPS = 0.01
@@ -57,7 +60,7 @@ def _particles(n, seed=3):
     rng = np.random.default_rng(seed)
     z = np.sort(np.arange(n) + rng.uniform(-0.3, 0.3, n))
     h = 1.2 * (1.0 + 0.3 * np.sin(z / 50.0))
-    for k in (FORCE_CHUNK - 3, 2 * FORCE_CHUNK + 1, n - 5):
+    for k in (SWEEP_CHUNK - 3, 2 * SWEEP_CHUNK + 1, n - 5):
         h[k] *= 40.0          # wide supports across chunk ends
     v = rng.normal(0.0, 0.3, n)
     m = 1.0 + 0.1 * rng.uniform(size=n)
@@ -69,37 +72,54 @@ def _particles(n, seed=3):
     return z, v, m, h, rho, c, alpha, p_force, p_gas
 
 
-def _sweep(fields, spill_width):
+#: Particles at each end treated as ghosts (inputs only), as the extended arrays have them.
+GHOSTS = 7
+
+
+def _reaches(z, h):
+    right, left = np.empty_like(z), np.empty_like(z)
+    support_reach(z, h, right, left)
+    return right, left
+
+
+def _sweep(fields, first=GHOSTS):
     z, v, m, h, rho, c, alpha, p_force, p_gas = fields
     n = z.shape[0]
-    left = np.empty(n)
-    left_support_reach(z, h, left)
-    out = np.empty(n), np.empty(n), np.empty(n)
-    spill = np.zeros((3, -(-n // FORCE_CHUNK), spill_width))
-    need = force_kernel(z, v, m, h, 1.0 / h, rho, c, alpha, p_force, p_gas, left,
-                        BETA_OVER_ALPHA, EPS, 0, n, *out, spill)
-    return need, out
+    out = np.empty(n - 2 * first), np.empty(n - 2 * first), np.empty(n - 2 * first)
+    force_kernel(z, v, m, h, 1.0 / h, rho, c, alpha, p_force, p_gas, *_reaches(z, h),
+                 BETA_OVER_ALPHA, EPS, first, n - first, *out)
+    return out
+
+
+@njit
+def _chunk_widths(z, h, right, left, first, last):
+    widths = []
+    for i0 in range(first, last, SWEEP_CHUNK):
+        widths.append(_offset_range(z, h, 0, i0, min(i0 + SWEEP_CHUNK, last), True, right, left)[2])
+    return widths
 
 
 @pytest.fixture(scope="module")
 def fields():
-    return _particles(3 * FORCE_CHUNK + 100)
+    return _particles(6 * SWEEP_CHUNK + 100)
 
 
-def test_pair_once_sweep_matches_all_pairs(fields):
-    need, _ = _sweep(fields, 1)
-    assert need > 16, f"the test set should need wide spill rows, needed only {need}"
-    need_again, (acc, dudt, mu_max) = _sweep(fields, need)
-    assert need_again == need
+def test_both_paths_are_exercised(fields):
+    z, h = fields[0], fields[3]
+    widths = _chunk_widths(z, h, *_reaches(z, h), GHOSTS, z.shape[0] - GHOSTS)
+    assert 0 in widths and any(w > 0 for w in widths), f"chunk offset widths {widths}"
+
+
+def test_sweep_matches_all_pairs(fields):
     ref = _reference(*fields)
-    for name, got, want in zip(("acc", "dudt", "mu_max"), (acc, dudt, mu_max), ref):
+    for name, got, want in zip(("acc", "dudt", "mu_max"), _sweep(fields), ref):
+        want = want[GHOSTS:-GHOSTS]
         err = float(np.max(np.abs(got - want)) / np.max(np.abs(want)))
-        assert err < 1e-12, f"{name}: pair-once sweep differs from the all-pairs sum by {err:.2e}"
+        assert err < 1e-12, f"{name}: sweep differs from the all-pairs sum by {err:.2e}"
 
 
 def test_momentum_is_conserved_to_round_off(fields):
-    need, _ = _sweep(fields, 1)
-    _, (acc, _, _) = _sweep(fields, need)
+    acc = _sweep(fields, first=0)[0]
     m = fields[2]
     total = float(abs(np.sum(m * acc)) / np.sum(m * np.abs(acc)))
     assert total < 1e-14, f"sum m a / sum m |a| = {total:.2e}"
@@ -107,11 +127,10 @@ def test_momentum_is_conserved_to_round_off(fields):
 
 @pytest.mark.skipif(numba.config.NUMBA_NUM_THREADS < 2, reason="needs 2 Numba threads")
 def test_sweep_is_the_same_on_one_and_two_threads(fields):
-    need, _ = _sweep(fields, 1)
     results = {}
     for threads in (1, 2):
         numba.set_num_threads(threads)
-        results[threads] = _sweep(fields, need)[1]
+        results[threads] = _sweep(fields)
     numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
     for name, a, b in zip(("acc", "dudt", "mu_max"), results[1], results[2]):
         assert np.array_equal(a, b), f"{name}: 1 and 2 threads differ"

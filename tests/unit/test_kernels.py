@@ -87,3 +87,20 @@ def test_support_and_continuity():
     assert w_m4(2.0, h) == 0.0 and dwdr_m4(2.0, h) == 0.0
     assert abs(w_m4(1.0 - 1e-12, h) - w_m4(1.0 + 1e-12, h)) < 1e-10
     assert abs(w_m4(0.0, h) - 2.0 / 3.0) < 1e-15
+
+
+def test_masked_forms_match_the_polynomials():
+    """The branch-free kernels of the vectorised sweeps against the piecewise polynomials,
+    inside the support, and zero outside it."""
+    from slabsph.kernels import m4_dshape, m4_dshape_masked, m4_h_moments, m4_h_moments_masked
+
+    inside = np.linspace(0.0, 1.999999, 4001)
+    worst = 0.0
+    for q in inside:
+        ref = np.array(m4_h_moments(q) + (m4_dshape(q),))
+        got = np.array(m4_h_moments_masked(q) + (m4_dshape_masked(q),))
+        worst = max(worst, float(np.max(np.abs(got - ref))))
+    assert worst < 1e-14, f"masked kernel moments differ by up to {worst:.2e} inside the support"
+    for q in (2.0, 2.5, 7.0):
+        got = m4_h_moments_masked(q) + (m4_dshape_masked(q),)
+        assert all(x == 0.0 for x in got), f"masked kernel at q = {q} is {got}, not zero"
