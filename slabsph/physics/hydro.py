@@ -216,7 +216,8 @@ def _solve_offsets(z, m, v, first, lo, hi, eta, accept, width, h, rho, omega, di
     """One vectorised pass of the h-solve over real particles ``[lo, hi)`` at their guesses,
     summing the fixed offsets ``-+1 .. width`` (:func:`_offset_moments`): where the Halley
     correction is already below ``accept h`` the solution is stored and ``n_iter = 1``, else
-    ``h`` keeps the guess and ``n_iter = 0`` (the walk of :func:`_solve_walk` takes over)."""
+    ``h`` takes the Halley step and ``n_iter = 0`` (the walks of :func:`_solve_walk` go on
+    from there)."""
     for i in range(lo, hi):
         iu = np.uintp(i)
         k = iu - np.uintp(first)
@@ -225,18 +226,20 @@ def _solve_offsets(z, m, v, first, lo, hi, eta, accept, width, h, rho, omega, di
         s_w, s_h, s_hh, s_hhh, s_v, s_vh, s_vhh = _offset_moments(z, m, v, iu, hinv, width)
         step = _halley_h(hk, hinv, eta * m[iu], s_w, s_h, s_hh) - hk
         ok = abs(step) < accept * hk
-        _store_solution(k, hk, hinv, step if ok else 0.0, s_w, s_h, s_hh, s_hhh, s_v, s_vh,
-                        s_vhh, h, rho, omega, divv)
+        _store_solution(k, hk, hinv, step, s_w, s_h, s_hh, s_hhh, s_v, s_vh, s_vhh,
+                        h, rho, omega, divv)
         n_iter[k] = 1 if ok else 0
 
 
 @njit(cache=True, fastmath=FASTMATH)
-def _solve_walk(z, m, v, i, k, eta, accept, max_iter, h, rho, omega, divv, n_iter):
+def _solve_walk(z, m, v, i, k, eta, accept, max_iter, walks_before, h, rho, omega, divv,
+                n_iter):
     """The h-solve of particle ``i`` (real index ``k``) from its guess ``h[k]`` by Halley walks
-    over its neighbours (:func:`_density_sums`); returns whether it converged."""
+    over its neighbours (:func:`_density_sums`), after ``walks_before`` (counted in ``n_iter``
+    and against ``max_iter``); returns whether it converged."""
     hi = h[k]
     eta_m = eta * m[i]
-    it = 0
+    it = walks_before
     converged = False
     s_w = s_h = s_hh = s_hhh = s_v = s_vh = s_vhh = step = 0.0
     hinv = 1.0 / hi
@@ -299,8 +302,10 @@ def density_h_kernel(z, m, v, first, last, eta, tol, max_iter, h, rho, omega, di
             _solve_offsets(z, m, v, first, lo, hi, eta, accept, 3, h, rho, omega, divv, n_iter)
         for i in range(i0, i1):
             k = i - first
-            if i < lo or i >= hi or n_iter[k] == 0:
-                if not _solve_walk(z, m, v, i, k, eta, accept, max_iter, h, rho, omega, divv, n_iter):
+            outside = i < lo or i >= hi
+            if outside or n_iter[k] == 0:            # 0: the pass did not converge it
+                if not _solve_walk(z, m, v, i, k, eta, accept, max_iter, 0 if outside else 1,
+                                   h, rho, omega, divv, n_iter):
                     failed[ch] += 1
     return failed.sum()
 
