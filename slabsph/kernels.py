@@ -29,8 +29,9 @@ def m4_shape3(q):
     ``q >= 2``): ``W = NORM_1D w / h``, ``dW/dr = NORM_1D w' / h^2``,
     ``dW/dh = -NORM_1D (w + q w') / h^2``, and so on (:func:`m4_h_terms`). The one place of
     the polynomials: the pair loops evaluate them once per pair and apply the powers of
-    ``1/h`` once per sum (unused values are optimised away). A branch-free form,
-    ``(2-q)_+^3/4 - (1-q)_+^3``, measured slower."""
+    ``1/h`` once per sum (unused values are optimised away). In the scalar walks this
+    branch measured faster than the branch-free form ``(2-q)_+^3/4 - (1-q)_+^3``, which the
+    vectorised sweeps use (:func:`m4_h_moments_masked`)."""
     if q < 1.0:
         return 1.0 - q * q * (1.5 - 0.75 * q), q * (2.25 * q - 3.0), 4.5 * q - 3.0, 4.5
     t = 2.0 - q

@@ -11,8 +11,8 @@ no tree, no lists.
 * :func:`number_density_h` -- smoothing lengths that keep a fixed neighbour number,
   ``h = eta / n(h)`` with ``n = sum_s W(z_t - z_s, h)`` (Newton iteration), used for the
   ions and for the cross-species smoothing lengths (SPEC section 3);
-* :func:`support_reach` (and its half :func:`left_support_reach`) -- the running reach of
-  the kernel supports, which bounds the outward neighbour walks of the pair loops;
+* :func:`support_reach` -- the running reach of the kernel supports, which bounds the
+  outward neighbour walks of the pair loops;
 * :func:`offsets_cover` -- whether a fixed number of index offsets holds every neighbour of
   a chunk of particles, the width of the vectorised offset sweeps.
 """
@@ -103,16 +103,6 @@ def offsets_cover(z, h, h_first, lo, hi, width, mutual, right_reach, left_reach)
 
 
 @njit(cache=True)
-def left_support_reach(z, h, left_reach):
-    """Running minimum of ``z_j - 2 h_j`` from the right over sorted particles: no particle
-    right of ``j`` reaches below ``left_reach[j]``."""
-    run = np.inf
-    for j in range(z.shape[0] - 1, -1, -1):
-        run = min(run, z[j] - SUPPORT * h[j])
-        left_reach[j] = run
-
-
-@njit(cache=True)
 def support_reach(z, h, right_reach, left_reach):
     """Running maximum of ``z_j + 2 h_j`` from the left and minimum of ``z_j - 2 h_j`` from
     the right over sorted particles: no particle left of ``j`` reaches past
@@ -121,7 +111,10 @@ def support_reach(z, h, right_reach, left_reach):
     for j in range(z.shape[0]):
         run = max(run, z[j] + SUPPORT * h[j])
         right_reach[j] = run
-    left_support_reach(z, h, left_reach)
+    run = np.inf
+    for j in range(z.shape[0] - 1, -1, -1):
+        run = min(run, z[j] - SUPPORT * h[j])
+        left_reach[j] = run
 
 
 @njit(cache=True, parallel=True)
