@@ -102,19 +102,46 @@ def offsets_cover(z, h, h_first, lo, hi, width, mutual, right_reach, left_reach)
     return bad == 0
 
 
-@njit(cache=True)
+#: Particles per parallel chunk of :func:`support_reach`.
+_SCAN_CHUNK = 16384
+
+
+@njit(cache=True, parallel=True)
 def support_reach(z, h, right_reach, left_reach):
     """Running maximum of ``z_j + 2 h_j`` from the left and minimum of ``z_j - 2 h_j`` from
     the right over sorted particles: no particle left of ``j`` reaches past
-    ``right_reach[j]``, none right of ``j`` below ``left_reach[j]``."""
+    ``right_reach[j]``, none right of ``j`` below ``left_reach[j]``.
+
+    A parallel scan: each chunk scans its own particles, a short serial pass carries the
+    extrema of the chunks before (after) each chunk, and a second parallel pass applies them
+    (maxima and minima are exact, so the result is that of one serial scan)."""
+    n = z.shape[0]
+    n_chunks = (n + _SCAN_CHUNK - 1) // _SCAN_CHUNK
+    for ch in prange(n_chunks):
+        lo = ch * _SCAN_CHUNK
+        hi = min(lo + _SCAN_CHUNK, n)
+        run = -np.inf
+        for j in range(lo, hi):
+            run = max(run, z[j] + SUPPORT * h[j])
+            right_reach[j] = run
+        run = np.inf
+        for j in range(hi - 1, lo - 1, -1):
+            run = min(run, z[j] - SUPPORT * h[j])
+            left_reach[j] = run
+    from_left = np.empty(n_chunks)
+    from_right = np.empty(n_chunks)
     run = -np.inf
-    for j in range(z.shape[0]):
-        run = max(run, z[j] + SUPPORT * h[j])
-        right_reach[j] = run
+    for ch in range(n_chunks):
+        from_left[ch] = run
+        run = max(run, right_reach[min((ch + 1) * _SCAN_CHUNK, n) - 1])
     run = np.inf
-    for j in range(z.shape[0] - 1, -1, -1):
-        run = min(run, z[j] - SUPPORT * h[j])
-        left_reach[j] = run
+    for ch in range(n_chunks - 1, -1, -1):
+        from_right[ch] = run
+        run = min(run, left_reach[ch * _SCAN_CHUNK])
+    for ch in prange(n_chunks):
+        for j in range(ch * _SCAN_CHUNK, min((ch + 1) * _SCAN_CHUNK, n)):
+            right_reach[j] = max(right_reach[j], from_left[ch])
+            left_reach[j] = min(left_reach[j], from_right[ch])
 
 
 @njit(cache=True, parallel=True)

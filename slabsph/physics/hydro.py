@@ -485,6 +485,7 @@ def viscosity_switch_kernel(alpha, divv, divv_old, h, c, dt, have_history,
     ``scheme`` 2: Cullen & Dehnen (2010), ``alpha_loc = alpha_max A / (A + c^2/(2h)^2)`` with
     ``A = max(-d(div v)/dt, 0)`` from time differencing; alpha jumps up to ``alpha_loc`` and
     otherwise decays towards it on ``tau = h / (decay c)``. ``tau`` uses the local sound speed.
+    ``divv_old`` takes ``divv`` afterwards, the history of the next step.
     """
     for i in prange(alpha.shape[0]):
         inv_tau = decay * c[i] / h[i]          # 1 / tau; 0 (no decay) where c = 0
@@ -511,3 +512,4 @@ def viscosity_switch_kernel(alpha, divv, divv_old, h, c, dt, have_history,
         if a > alpha_max:
             a = alpha_max
         alpha[i] = a
+        divv_old[i] = divv[i]

@@ -193,4 +193,5 @@ class NeutralHydro:
             hydro.viscosity_switch_kernel(ps.alpha, ps.divv, ps.divv_old, ps.h, ps.c, dt,
                                           have_history, prm.switch, prm.alpha, prm.alpha_min,
                                           prm.decay)
-        ps.divv_old[:] = ps.divv
+        else:
+            ps.divv_old[:] = ps.divv

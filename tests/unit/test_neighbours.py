@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from slabsph.neighbours import pair_ranges
+from slabsph.neighbours import _SCAN_CHUNK, pair_ranges, support_reach
 
 
 def _inputs(kind, n, rng):
@@ -76,3 +76,19 @@ def test_number_density_h_keeps_the_neighbour_number():
     # lattice: the M4 number density is n (1 + 0.176%) at h = 1.2 / n (as for the density)
     err = np.max(np.abs(dens[inner] / n - 1.00176))
     assert err < 1e-5, f"number density off by {err:.2e}"
+
+
+@pytest.mark.parametrize("n", [1, 7, _SCAN_CHUNK, 2 * _SCAN_CHUNK + 5])
+def test_support_reach_is_the_running_extremum(n):
+    """The parallel chunked scan against NumPy's running maximum and minimum, exactly, with
+    a few wide supports so that the extrema cross chunk ends."""
+    rng = np.random.default_rng(n)
+    z = np.sort(rng.uniform(0.0, 1.0, n))
+    h = 1e-4 * rng.uniform(0.5, 1.5, n)
+    h[rng.integers(0, n, size=3)] = 0.3
+    right, left = np.empty(n), np.empty(n)
+    support_reach(z, h, right, left)
+    want_right = np.maximum.accumulate(z + 2.0 * h)
+    want_left = np.minimum.accumulate((z - 2.0 * h)[::-1])[::-1]
+    assert np.array_equal(right, want_right), f"right reach off by {np.max(np.abs(right - want_right)):.2e}"
+    assert np.array_equal(left, want_left), f"left reach off by {np.max(np.abs(left - want_left)):.2e}"
