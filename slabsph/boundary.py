@@ -235,28 +235,43 @@ class Boundary:
 
 
 @njit(cache=True)
-def band_size(depth, h, band):
-    """Particles (counted from the surface, ``depth`` increasing) whose rates need replacing.
+def band_size(z, h, band, upper):
+    """Particles (counted from the surface) whose rates need replacing, at the lower surface
+    ``z[0]`` of the z-sorted particles or, with ``upper``, at the upper one ``z[-1]``.
 
     A particle is in the band if it lies within ``band * h`` of the surface (the paper's
     ``4h``), or if its SPH sums see a particle whose own kernel reaches past the surface
     (a truncated density), i.e. a pair with ``|dz| < 2 max(h_i, h_j)``. With uniform h
     both rules give 4h; with h growing outwards the second one is the stricter.
+
+    The depths grow away from the surface, so each pass stops where no deeper particle can
+    satisfy its test any more (depth beyond the largest reach ``max(band, 2) h_max``): the
+    cost is that of the bands, not of the whole slab.
     """
-    n = depth.shape[0]
+    n = z.shape[0]
+    h_max = 0.0
+    for k in range(n):
+        h_max = max(h_max, h[k])
     deepest = -np.inf        # deepest particle whose own kernel reaches past the surface
     reach = -np.inf          # farthest such a particle's kernel reaches inwards
     for k in range(n):
-        if depth[k] < SUPPORT * h[k]:
-            deepest = max(deepest, depth[k])
-            reach = max(reach, depth[k] + SUPPORT * h[k])
+        i = n - 1 - k if upper else k
+        depth = z[n - 1] - z[i] if upper else z[i] - z[0]
+        if depth >= SUPPORT * h_max:
+            break
+        if depth < SUPPORT * h[i]:
+            deepest = max(deepest, depth)
+            reach = max(reach, depth + SUPPORT * h[i])
+    limit = max(band * h_max, reach, deepest + SUPPORT * h_max)
     size = 0
-    if deepest == -np.inf:
-        for k in range(n):
-            size += depth[k] < band * h[k]
-        return size
     for k in range(n):
-        if depth[k] < band * h[k] or depth[k] < reach or depth[k] - SUPPORT * h[k] < deepest:
+        i = n - 1 - k if upper else k
+        depth = z[n - 1] - z[i] if upper else z[i] - z[0]
+        if depth >= limit:
+            break
+        if deepest == -np.inf:
+            size += depth < band * h[i]
+        elif depth < band * h[i] or depth < reach or depth - SUPPORT * h[i] < deepest:
             size = k + 1
     return size
 
@@ -269,8 +284,8 @@ def boundary_bands(z, h, band: float, n_fit: int):
     inwards, whose rates are complete SPH sums.
     """
     n = z.shape[0]
-    n_lo = band_size(z - z[0], h, band)
-    n_hi = band_size((z[-1] - z)[::-1], h[::-1], band)
+    n_lo = band_size(z, h, band, False)
+    n_hi = band_size(z, h, band, True)
     if n_lo + n_hi + 2 * n_fit > n:
         raise ValueError(f"too few particles ({n}) for boundary bands of {n_lo} + {n_hi} particles "
                          f"and {n_fit} fit particles on each side")

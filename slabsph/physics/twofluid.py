@@ -169,8 +169,8 @@ class TwoFluid:
             ions.bared[:] = bared
             band |= bared
         if bnd.kind == "extrapolate":
-            n_lo = band_size(ions.z - ions.z[0], ions.h, bnd.band)
-            n_hi = band_size((ions.z[-1] - ions.z)[::-1], ions.h[::-1], bnd.band)
+            n_lo = band_size(ions.z, ions.h, bnd.band, False)
+            n_hi = band_size(ions.z, ions.h, bnd.band, True)
             band[:n_lo] = True
             band[ni - n_hi:] = True
 
