@@ -12,9 +12,9 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
-from ..kernels import FASTMATH, NORM_1D, SUPPORT, m4_dshape, m4_shape
+from ..kernels import FASTMATH, NORM_1D, SUPPORT, m4_dshape_masked, m4_shape
 from ..neighbours import search_from
-from .hydro import monaghan_pi_slope
+from .hydro import SWEEP_CHUNK, monaghan_pi_slope
 
 
 @njit(cache=True, inline="always", fastmath=FASTMATH)
@@ -29,9 +29,10 @@ def _w_sym(r, hinv_1, hinv_2):
 
 @njit(cache=True, inline="always", fastmath=FASTMATH)
 def _dw_sym(r, hinv_1, hinv_2):
-    """Symmetrised radial gradient ``(dW/dr(r, h_1) + dW/dr(r, h_2)) / 2``."""
-    return 0.5 * NORM_1D * (m4_dshape(r * hinv_1) * hinv_1 * hinv_1
-                            + m4_dshape(r * hinv_2) * hinv_2 * hinv_2)
+    """Symmetrised radial gradient ``(dW/dr(r, h_1) + dW/dr(r, h_2)) / 2`` (branch-free, zero
+    outside both supports, so that the fixed-offset sums vectorise)."""
+    return 0.5 * NORM_1D * (m4_dshape_masked(r * hinv_1) * hinv_1 * hinv_1
+                            + m4_dshape_masked(r * hinv_2) * hinv_2 * hinv_2)
 
 
 @njit(cache=True, parallel=True, fastmath=FASTMATH)
@@ -93,6 +94,86 @@ def gather_sum(z, h, first, last, w, lo, hi, out):
         out[a] = NORM_1D * hinv_a * acc
 
 
+@njit(cache=True, inline="always")
+def _range_width(lo, hi, i0, i1):
+    """Largest index offset of the pair ranges ``[lo, hi)`` of the particles ``[i0, i1)``,
+    at least 2: the width of a fixed-offset pass that sees every pair."""
+    width = 2
+    for a in range(i0, i1):
+        width = max(width, a - lo[a], hi[a] - 1 - a)
+    return width
+
+
+@njit(cache=True, inline="always", fastmath=FASTMATH)
+def _drift_pair(a, b, side, z, h, hinv, vol, m, rho_i, B, v, c, form, alpha_s, beta_s, eps,
+                with_visc):
+    """What ion ``b`` adds to the sums of ion ``a`` in :func:`drift_kernel` (``side =
+    sign(z_a - z_b)``): ``(mag, visc, diag, moment)``. All zero outside both supports."""
+    dz = z[a] - z[b]
+    dw = _dw_sym(side * dz, hinv[a], hinv[b]) * side
+    vol_b = vol[b]
+    pi_ab = 0.0
+    dpi_dva = 0.0
+    if with_visc:
+        pi_ab, _, dpi_dva = monaghan_pi_slope(dz, v[a] - v[b], 0.5 * (h[a] + h[b]), 0.5 * (c[a] + c[b]),
+                                              0.5 * (rho_i[a] + rho_i[b]), alpha_s, beta_s, eps)
+    if form == 10:
+        return (vol_b * (B[b] * B[b] - B[a] * B[a]) * dw, vol_b * pi_ab * dw,
+                vol_b * dpi_dva * dw, -vol_b * dz * dw)
+    return vol_b * B[b] * B[a] * dw, m[b] * pi_ab * dw, m[b] * dpi_dva * dw, -vol_b * dz * dw
+
+
+@njit(cache=True, inline="always", fastmath=FASTMATH)
+def _drift_store(a, mag, visc, diag, moment, rho_i, form, correct, with_mag, out_mag, out_visc,
+                 out_diag):
+    """The outputs of :func:`drift_kernel` for ion ``a`` from its sums."""
+    if correct and moment > 0.0:
+        mag /= moment
+    if form == 10:
+        if with_mag:
+            out_mag[a] = -0.5 * mag / rho_i[a]
+        out_visc[a] = -rho_i[a] * visc
+        out_diag[a] = rho_i[a] * diag
+    else:
+        if with_mag:
+            out_mag[a] = -mag / rho_i[a]
+        out_visc[a] = -visc
+        out_diag[a] = diag
+
+
+@njit(cache=True, inline="always", fastmath=FASTMATH)
+def _drift_offset(au, d, z, h, hinv, vol, m, rho_i, B, v, c, form, alpha_s, beta_s, eps, with_visc):
+    """:func:`_drift_pair` of ion ``au`` from its neighbours ``au -+ d``, summed."""
+    off = np.uintp(d)
+    ml, vl, dl, mol = _drift_pair(au, au - off, 1.0, z, h, hinv, vol, m, rho_i, B, v, c, form,
+                                  alpha_s, beta_s, eps, with_visc)
+    mr, vr, dr, mor = _drift_pair(au, au + off, -1.0, z, h, hinv, vol, m, rho_i, B, v, c, form,
+                                  alpha_s, beta_s, eps, with_visc)
+    return ml + mr, vl + vr, dl + dr, mol + mor
+
+
+@njit(cache=True, inline="always", fastmath=FASTMATH)
+def _drift_offsets(z, h, hinv, vol, m, rho_i, B, v, c, lo, hi, width, form, alpha_s, beta_s, eps,
+                   correct, with_mag, with_visc, out_mag, out_visc, out_diag):
+    """:func:`drift_kernel` for the ions ``[lo, hi)`` from the fixed neighbours ``a -+ 1 ..
+    width``; with a constant ``width`` the loop over the ions vectorises (see
+    :func:`slabsph.physics.hydro.force_kernel`)."""
+    for a in range(lo, hi):
+        au = np.uintp(a)
+        mag, visc, diag, moment = _drift_offset(au, 1, z, h, hinv, vol, m, rho_i, B, v, c, form,
+                                                alpha_s, beta_s, eps, with_visc)
+        for d in (2, 3):             # unrolled, the offsets beyond the constant width dead
+            if d <= width:
+                dm, dv_, dd, dmo = _drift_offset(au, d, z, h, hinv, vol, m, rho_i, B, v, c, form,
+                                                 alpha_s, beta_s, eps, with_visc)
+                mag += dm
+                visc += dv_
+                diag += dd
+                moment += dmo
+        _drift_store(au, mag, visc, diag, moment, rho_i, form, correct, with_mag, out_mag,
+                     out_visc, out_diag)
+
+
 @njit(cache=True, parallel=True, fastmath=FASTMATH)
 def drift_kernel(z, h, hinv, vol, m, rho_i, B, v, c, lo, hi, first, last, form, alpha_s, beta_s,
                  eps, correct, with_mag, out_mag, out_visc, out_diag):
@@ -111,78 +192,99 @@ def drift_kernel(z, h, hinv, vol, m, rho_i, B, v, c, lo, hi, first, last, form, 
     its linearised implicit treatment (see :class:`slabsph.physics.twofluid.TwoFluid`).
     ``with_mag`` false skips the magnetic sum (``out_mag`` is left untouched): the second,
     viscous pass of the implicit drift needs only the viscous terms.
+
+    The ions run in fixed chunks. For the two passes of the default form (magnetic only,
+    viscous only), a chunk whose ranges ``[lo, hi)`` reach at most two places sums those
+    fixed offsets in a vectorised pass (pairs outside both supports add zero); the other
+    chunks and forms sum their ranges.
     """
     with_visc = alpha_s > 0.0 or beta_s > 0.0
-    for a in prange(first, last):
-        mag = 0.0
-        visc = 0.0
-        diag = 0.0
-        moment = 0.0
-        hinv_a = hinv[a]
-        for b in range(lo[a], hi[a]):
-            if b == a:
-                continue
-            dz = z[a] - z[b]
-            r = abs(dz)
-            if r * hinv_a >= SUPPORT and r * hinv[b] >= SUPPORT:
-                continue
-            s = 1.0 if dz > 0.0 else -1.0
-            dw = _dw_sym(r, hinv_a, hinv[b]) * s
-            vol_b = vol[b]
+    n = z.shape[0]
+    n_chunks = (last - first + SWEEP_CHUNK - 1) // SWEEP_CHUNK
+    for ch in prange(n_chunks):
+        i0 = first + ch * SWEEP_CHUNK
+        i1 = min(i0 + SWEEP_CHUNK, last)
+        width = _range_width(lo, hi, i0, i1)
+        # vectorised for the default form's two passes at width 2 (each variant compiled
+        # costs a few seconds); other forms and wider chunks sum their ranges
+        lo_v = hi_v = i0
+        if width == 2 and form == 10 and with_mag != with_visc:
+            lo_v = max(i0, width)
+            hi_v = max(lo_v, min(i1, n - width))
             if with_mag:
-                moment -= vol_b * dz * dw
-            pi_ab = 0.0
-            dpi_dva = 0.0
-            if with_visc:
-                pi_ab, _, dpi_dva = monaghan_pi_slope(dz, v[a] - v[b], 0.5 * (h[a] + h[b]),
-                                                      0.5 * (c[a] + c[b]),
-                                                      0.5 * (rho_i[a] + rho_i[b]), alpha_s,
-                                                      beta_s, eps)
-            if form == 10:
-                if with_mag:
-                    mag += vol_b * (B[b] * B[b] - B[a] * B[a]) * dw
-                visc += vol_b * pi_ab * dw
-                diag += vol_b * dpi_dva * dw
+                _drift_offsets(z, h, hinv, vol, m, rho_i, B, v, c, lo_v, hi_v, 2, 10, alpha_s,
+                               beta_s, eps, correct, True, False, out_mag, out_visc, out_diag)
             else:
-                if with_mag:
-                    mag += vol_b * B[b] * B[a] * dw
-                visc += m[b] * pi_ab * dw
-                diag += m[b] * dpi_dva * dw
-        if correct and moment > 0.0:
-            mag /= moment
-        if form == 10:
-            if with_mag:
-                out_mag[a] = -0.5 * mag / rho_i[a]
-            out_visc[a] = -rho_i[a] * visc
-            out_diag[a] = rho_i[a] * diag
-        else:
-            if with_mag:
-                out_mag[a] = -mag / rho_i[a]
-            out_visc[a] = -visc
-            out_diag[a] = diag
+                _drift_offsets(z, h, hinv, vol, m, rho_i, B, v, c, lo_v, hi_v, 2, 10, alpha_s,
+                               beta_s, eps, correct, False, True, out_mag, out_visc, out_diag)
+        for a in range(i0, i1):
+            if lo_v <= a < hi_v:
+                continue
+            mag = visc = diag = moment = 0.0
+            for b in range(lo[a], hi[a]):
+                if b != a:
+                    dm, dv_, dd, dmo = _drift_pair(a, b, 1.0 if z[a] > z[b] else -1.0, z, h, hinv,
+                                                   vol, m, rho_i, B, v, c, form, alpha_s, beta_s,
+                                                   eps, with_visc)
+                    mag += dm
+                    visc += dv_
+                    diag += dd
+                    moment += dmo
+            _drift_store(a, mag, visc, diag, moment, rho_i, form, correct, with_mag, out_mag,
+                         out_visc, out_diag)
+
+
+@njit(cache=True, inline="always", fastmath=FASTMATH)
+def _induction_pair(a, b, side, z, hinv, vol, v):
+    """What ion ``b`` adds to the sums of ion ``a`` in :func:`induction_kernel` (``side =
+    sign(z_a - z_b)``): ``(V_b v_ab dW_ab, -V_b z_ab dW_ab)``, zero outside both supports."""
+    dz = z[a] - z[b]
+    dw = _dw_sym(side * dz, hinv[a], hinv[b]) * side
+    return vol[b] * (v[a] - v[b]) * dw, -vol[b] * dz * dw
+
+
+@njit(cache=True, inline="always", fastmath=FASTMATH)
+def _induction_offsets(z, hinv, vol, B, v, lo, hi, correct, out):
+    """:func:`induction_kernel` for the ions ``[lo, hi)`` from the neighbours ``a -+ 1, 2``
+    (vectorised, as :func:`_drift_offsets`)."""
+    for a in range(lo, hi):
+        au = np.uintp(a)
+        acc, moment = _induction_pair(au, au - np.uintp(1), 1.0, z, hinv, vol, v)
+        for d, side in ((1, -1.0), (2, 1.0), (2, -1.0)):
+            b = au + np.uintp(d) if side < 0.0 else au - np.uintp(d)
+            da, dm = _induction_pair(au, b, side, z, hinv, vol, v)
+            acc += da
+            moment += dm
+        out[au] = B[au] * (acc / moment if correct and moment > 0.0 else acc)
 
 
 @njit(cache=True, parallel=True, fastmath=FASTMATH)
 def induction_kernel(z, hinv, vol, B, v, lo, hi, first, last, correct, out):
     """Eq. (14): ``dB_a/dt = sum_b (m_b / rho_i,b) B_a v_ab dW_ab/dz_a`` (ideal, following the
     ions; ``vol = m / rho_i``, ``hinv = 1 / h``), optionally normalised by the gradient's
-    discrete first moment as in :func:`drift_kernel`."""
-    for a in prange(first, last):
-        acc = 0.0
-        moment = 0.0
-        hinv_a = hinv[a]
-        for b in range(lo[a], hi[a]):
-            if b == a:
+    discrete first moment as in :func:`drift_kernel`. Chunks whose ranges reach at most two
+    places sum those offsets in a vectorised pass, the others their ranges."""
+    n = z.shape[0]
+    n_chunks = (last - first + SWEEP_CHUNK - 1) // SWEEP_CHUNK
+    for ch in prange(n_chunks):
+        i0 = first + ch * SWEEP_CHUNK
+        i1 = min(i0 + SWEEP_CHUNK, last)
+        lo_v = hi_v = i0
+        if _range_width(lo, hi, i0, i1) <= 2:
+            lo_v = max(i0, 2)
+            hi_v = max(lo_v, min(i1, n - 2))
+            _induction_offsets(z, hinv, vol, B, v, lo_v, hi_v, correct, out)
+        for a in range(i0, i1):
+            if lo_v <= a < hi_v:
                 continue
-            dz = z[a] - z[b]
-            r = abs(dz)
-            s = 1.0 if dz > 0.0 else -1.0
-            dw = _dw_sym(r, hinv_a, hinv[b]) * s
-            acc += vol[b] * (v[a] - v[b]) * dw
-            moment -= vol[b] * dz * dw
-        if correct and moment > 0.0:
-            acc /= moment
-        out[a] = B[a] * acc
+            acc = 0.0
+            moment = 0.0
+            for b in range(lo[a], hi[a]):
+                if b != a:
+                    da, dm = _induction_pair(a, b, 1.0 if z[a] > z[b] else -1.0, z, hinv, vol, v)
+                    acc += da
+                    moment += dm
+            out[a] = B[a] * (acc / moment if correct and moment > 0.0 else acc)
 
 
 #: Queries per parallel chunk of :func:`neville_interpolate`.

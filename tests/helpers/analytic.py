@@ -600,3 +600,14 @@ def seed_slab_sign_changes(criterion, zmax=SEED_ZMAX, n=4001, **kwargs):
     for i in np.nonzero(np.sign(v[:-1]) * np.sign(v[1:]) < 0)[0]:
         roots.append(brentq(val, zs[i], zs[i + 1], xtol=1e-10, rtol=1e-14))
     return np.array(roots)
+
+
+def m4_dwdr(r, h):
+    """dW/dr of the 1D M4 cubic spline, ``W = (2 / (3 h)) w(r / h)``, written out from its
+    polynomials (independent of the package's kernel code), for the all-pairs references."""
+    q = r / h
+    if q < 1.0:
+        return 2.0 / 3.0 / h**2 * (-3.0 * q + 2.25 * q * q)
+    if q < 2.0:
+        return 2.0 / 3.0 / h**2 * (-0.75 * (2.0 - q) ** 2)
+    return 0.0

@@ -13,24 +13,14 @@ import numba
 import numpy as np
 import pytest
 
-from slabsph.kernels import NORM_1D
 from numba import njit
 
 from slabsph.neighbours import support_reach
 from slabsph.physics.hydro import SWEEP_CHUNK, _offset_range, force_kernel
+from tests.helpers.analytic import m4_dwdr
 
 BETA_OVER_ALPHA = 2.0
 EPS = 0.01
-
-
-def _dw(r, h):
-    """dW/dr of the M4 kernel, written out (not the package's polynomial)."""
-    q = r / h
-    if q < 1.0:
-        return NORM_1D / h**2 * (-3.0 * q + 2.25 * q * q)
-    if q < 2.0:
-        return NORM_1D / h**2 * (-0.75 * (2.0 - q) ** 2)
-    return 0.0
 
 
 def _reference(z, v, m, h, rho, c, alpha, p_force, p_gas):
@@ -43,7 +33,7 @@ def _reference(z, v, m, h, rho, c, alpha, p_force, p_gas):
             if j == i or r >= 2.0 * max(h[i], h[j]):
                 continue
             s = np.sign(dz)
-            fi, fj = _dw(r, h[i]), _dw(r, h[j])
+            fi, fj = m4_dwdr(r, h[i]), m4_dwdr(r, h[j])
             dv = v[i] - v[j]
             hbar, cbar, rhobar = 0.5 * (h[i] + h[j]), 0.5 * (c[i] + c[j]), 0.5 * (rho[i] + rho[j])
             a_ij = 0.5 * (alpha[i] + alpha[j])

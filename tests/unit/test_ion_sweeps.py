@@ -1,0 +1,116 @@
+"""The ion drift and induction sums (``ambipolar.drift_kernel``, ``induction_kernel``)
+against direct sums over all pairs.
+
+The reference is written from the docstrings' equations, independently of the kernels:
+for every ion it loops over all others, keeps the pairs with ``|z_ab| < 2 max(h_a, h_b)``
+and adds eq. (10)'s (or eq. (7)'s) magnetic and viscous terms, the viscous self
+coefficient, the gradient's first moment and eq. (14)'s induction sum, with the
+symmetrised M4 gradient and Monaghan's viscosity (eqs. 8-9). The ion set has two ions with
+25x wider smoothing lengths: their chunks take the range sums, the others the vectorised
+fixed-offset pass.
+"""
+
+import numpy as np
+import pytest
+
+from slabsph.neighbours import pair_ranges
+from slabsph.physics.ambipolar import drift_kernel, induction_kernel
+from slabsph.physics.hydro import SWEEP_CHUNK
+from tests.helpers.analytic import m4_dwdr
+
+ALPHA, BETA, EPS = 1.0, 2.0, 0.01
+
+
+def _ions(n=4 * SWEEP_CHUNK + 3, seed=11):
+    rng = np.random.default_rng(seed)
+    z = np.sort(np.arange(n) + rng.uniform(-0.2, 0.2, n))
+    h = 1.2 * (1.0 + 0.05 * np.sin(z / 30.0))
+    h[[SWEEP_CHUNK + 10, 3 * SWEEP_CHUNK - 4]] *= 25.0
+    m = 1.0 + 0.2 * rng.uniform(size=n)
+    rho = 1.0 + 0.3 * rng.uniform(size=n)
+    B = 1.0 + 0.5 * np.cos(z / 17.0)
+    v = rng.normal(0.0, 0.5, n)
+    c = 1.0 + 0.1 * rng.uniform(size=n)
+    return z, h, m, rho, B, v, c
+
+
+def _reference(z, h, m, rho, B, v, c, form, correct):
+    n = z.shape[0]
+    vol = m / rho
+    out = {k: np.zeros(n) for k in ("mag", "visc", "diag", "dbdt")}
+    for a in range(n):
+        mag = visc = diag = moment = ind = 0.0
+        for b in range(n):
+            dz = z[a] - z[b]
+            r = abs(dz)
+            if b == a or r >= 2.0 * max(h[a], h[b]):
+                continue
+            dw = 0.5 * (m4_dwdr(r, h[a]) + m4_dwdr(r, h[b])) * np.sign(dz)
+            hbar, cbar, rhobar = 0.5 * (h[a] + h[b]), 0.5 * (c[a] + c[b]), 0.5 * (rho[a] + rho[b])
+            dv = v[a] - v[b]
+            denom = dz * dz + EPS * hbar * hbar
+            mu = hbar * dv * dz / denom if dv * dz < 0.0 else 0.0
+            pi = (-ALPHA * cbar * mu + BETA * mu * mu) / rhobar
+            # d Pi / d v_a: d mu / d v_a = hbar dz / denom (approaching pairs only)
+            dpi = (-ALPHA * cbar + 2.0 * BETA * mu) / rhobar * hbar * dz / denom if dv * dz < 0.0 else 0.0
+            moment -= vol[b] * dz * dw
+            ind += vol[b] * dv * dw
+            if form == 10:
+                mag += vol[b] * (B[b] ** 2 - B[a] ** 2) * dw
+                visc += vol[b] * pi * dw
+                diag += vol[b] * dpi * dw
+            else:
+                mag += vol[b] * B[b] * B[a] * dw
+                visc += m[b] * pi * dw
+                diag += m[b] * dpi * dw
+        if correct and moment > 0.0:
+            mag /= moment
+            ind /= moment
+        if form == 10:
+            out["mag"][a] = -0.5 * mag / rho[a]
+            out["visc"][a], out["diag"][a] = -rho[a] * visc, rho[a] * diag
+        else:
+            out["mag"][a] = -mag / rho[a]
+            out["visc"][a], out["diag"][a] = -visc, diag
+        out["dbdt"][a] = B[a] * ind
+    return out
+
+
+@pytest.fixture(scope="module")
+def ions():
+    z, h, m, rho, B, v, c = fields = _ions()
+    lo, hi = np.empty(z.shape[0], np.int64), np.empty(z.shape[0], np.int64)
+    pair_ranges(z, h, z, h, lo, hi)
+    return fields, lo, hi
+
+
+def _err(got, want):
+    return float(np.max(np.abs(got - want)) / np.max(np.abs(want)))
+
+
+@pytest.mark.parametrize("form", [10, 7])
+@pytest.mark.parametrize("correct", [True, False])
+def test_drift_sums_match_all_pairs(ions, form, correct):
+    (z, h, m, rho, B, v, c), lo, hi = ions
+    n = z.shape[0]
+    ref = _reference(z, h, m, rho, B, v, c, form, correct)
+    mag, visc, diag = np.zeros(n), np.zeros(n), np.zeros(n)
+    args = (z, h, 1.0 / h, m / rho, m, rho, B, v, c, lo, hi, 0, n, form)
+    drift_kernel(*args, 0.0, 0.0, EPS, correct, True, mag, visc, diag)       # magnetic pass
+    err = _err(mag, ref["mag"])
+    assert err < 1e-12, f"magnetic drift force differs from the all-pairs sum by {err:.2e}"
+    drift_kernel(*args, ALPHA, BETA, EPS, correct, False, mag, visc, diag)  # viscous pass
+    for name, got in (("visc", visc), ("diag", diag)):
+        err = _err(got, ref[name])
+        assert err < 1e-12, f"{name} differs from the all-pairs sum by {err:.2e}"
+
+
+@pytest.mark.parametrize("correct", [True, False])
+def test_induction_matches_all_pairs(ions, correct):
+    (z, h, m, rho, B, v, c), lo, hi = ions
+    n = z.shape[0]
+    ref = _reference(z, h, m, rho, B, v, c, 10, correct)
+    out = np.zeros(n)
+    induction_kernel(z, 1.0 / h, m / rho, B, v, lo, hi, 0, n, correct, out)
+    err = _err(out, ref["dbdt"])
+    assert err < 1e-12, f"induction rate differs from the all-pairs sum by {err:.2e}"
