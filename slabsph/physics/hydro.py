@@ -113,6 +113,9 @@ SWEEP_CHUNK = 256
 #: each particle's neighbours instead. With eta = 1.2 (support 2.4 spacings) the width is 2
 #: where the spacing is regular and 3 where it varies.
 MAX_OFFSET = 3
+#: Vectorised passes of the density solve before the particles still pending walk: a first
+#: solve from rough guesses (1% off) needs two Halley iterations for most particles.
+VECTOR_PASSES = 2
 
 
 @njit(cache=True, inline="always")
@@ -194,7 +197,7 @@ def _halley_h(hi, hinv, eta_m, s_w, s_h, s_hh):
 
 @njit(cache=True, inline="always", fastmath=FASTMATH)
 def _store_solution(k, hi, hinv, step, s_w, s_h, s_hh, s_hhh, s_v, s_vh, s_vhh,
-                    h, rho, omega, divv):
+                    h, rho, omega, divv, active=True):
     """Carry the sums of the last walk (at ``hi``) to ``hi + step`` by their Taylor series to
     second order in ``x = step / hi`` and store ``h, rho, Omega, div v`` of real particle ``k``."""
     x = step * hinv
@@ -205,30 +208,36 @@ def _store_solution(k, hi, hinv, step, s_w, s_h, s_hh, s_hhh, s_v, s_vh, s_vhh,
     h_new = hi + step
     om_rho = rho_new + h_new * drho_new          # Omega rho, one division for both:
     inv = 1.0 / (om_rho * rho_new)
-    h[k] = h_new
-    rho[k] = rho_new
-    omega[k] = om_rho * om_rho * inv
-    divv[k] = -s_div * rho_new * inv
+    if active:
+        h[k] = h_new
+        rho[k] = rho_new
+        omega[k] = om_rho * om_rho * inv
+        divv[k] = -s_div * rho_new * inv
 
 
 @njit(cache=True, inline="always", fastmath=FASTMATH)
-def _solve_offsets(z, m, v, first, lo, hi, eta, accept, width, h, rho, omega, divv, n_iter):
-    """One vectorised pass of the h-solve over real particles ``[lo, hi)`` at their guesses,
-    summing the fixed offsets ``-+1 .. width`` (:func:`_offset_moments`): where the Halley
-    correction is already below ``accept h`` the solution is stored and ``n_iter = 1``, else
-    ``h`` takes the Halley step and ``n_iter = 0`` (the walks of :func:`_solve_walk` go on
-    from there)."""
+def _solve_offsets(z, m, v, first, lo, hi, eta, accept, width, n_pass, h, rho, omega, divv,
+                   n_iter):
+    """Pass ``n_pass`` (1, 2, ..) of the vectorised h-solve over real particles ``[lo, hi)``,
+    summing the fixed offsets ``-+1 .. width`` (:func:`_offset_moments`). It takes the
+    particles the passes before left pending (``n_iter = 1 - n_pass``: all on the first
+    pass, which expects ``n_iter = 0``), each at its current ``h``: where the Halley
+    correction is below ``accept h`` the solution is stored and ``n_iter = n_pass``, else
+    ``h`` takes the Halley step and ``n_iter = -n_pass`` (pending; the next pass or the walks
+    of :func:`_solve_walk` go on from there). The others are left as they are."""
     for i in range(lo, hi):
         iu = np.uintp(i)
         k = iu - np.uintp(first)
+        active = n_iter[k] == 1 - n_pass
         hk = h[k]
         hinv = 1.0 / hk
         s_w, s_h, s_hh, s_hhh, s_v, s_vh, s_vhh = _offset_moments(z, m, v, iu, hinv, width)
         step = _halley_h(hk, hinv, eta * m[iu], s_w, s_h, s_hh) - hk
         ok = abs(step) < accept * hk
         _store_solution(k, hk, hinv, step, s_w, s_h, s_hh, s_hhh, s_v, s_vh, s_vhh,
-                        h, rho, omega, divv)
-        n_iter[k] = 1 if ok else 0
+                        h, rho, omega, divv, active)
+        if active:
+            n_iter[k] = n_pass if ok else -n_pass
 
 
 @njit(cache=True, fastmath=FASTMATH)
@@ -281,12 +290,12 @@ def density_h_kernel(z, m, v, first, last, eta, tol, max_iter, h, rho, omega, di
     From the previous step's ``h`` advanced with ``div v`` that is one walk, rarely two.
 
     The particles run in fixed chunks of :data:`SWEEP_CHUNK`. In a chunk whose neighbours
-    are at most :data:`MAX_OFFSET` places away at the guesses (:func:`_offset_range`) the
-    first walk is a vectorised pass over that fixed number of offsets
-    with the masked kernel (:func:`_solve_offsets`), and only the particles it leaves
-    unconverged, those at the ends of the array and those of wider chunks walk one by one
-    (:func:`_solve_walk`). ``n_iter`` counts the walks (-1: no convergence); returns the
-    number of particles that failed.
+    are at most :data:`MAX_OFFSET` places away at the current guesses (:func:`_offset_range`)
+    the first :data:`VECTOR_PASSES` Halley iterations are vectorised passes over that fixed
+    number of offsets with the masked kernel (:func:`_solve_offsets`); only the particles
+    they leave unconverged, those at the ends of the array and those of wider chunks walk
+    one by one (:func:`_solve_walk`). ``n_iter`` counts the passes and walks (-1: no
+    convergence); returns the number of particles that failed.
     """
     accept = 0.5 * tol ** (1.0 / 3.0)
     n = z.shape[0]
@@ -295,17 +304,28 @@ def density_h_kernel(z, m, v, first, last, eta, tol, max_iter, h, rho, omega, di
     for ch in prange(n_chunks):
         i0 = first + ch * SWEEP_CHUNK
         i1 = min(i0 + SWEEP_CHUNK, last)
-        lo, hi, width = _offset_range(z, h, first, i0, i1, False, z, z)
-        if width == 2:
-            _solve_offsets(z, m, v, first, lo, hi, eta, accept, 2, h, rho, omega, divv, n_iter)
-        elif width == 3:
-            _solve_offsets(z, m, v, first, lo, hi, eta, accept, 3, h, rho, omega, divv, n_iter)
+        for i in range(i0, i1):
+            n_iter[i - first] = 0
+        for n_pass in range(1, VECTOR_PASSES + 1):
+            lo, hi, width = _offset_range(z, h, first, i0, i1, False, z, z)
+            if width == 2:
+                _solve_offsets(z, m, v, first, lo, hi, eta, accept, 2, n_pass, h, rho, omega,
+                               divv, n_iter)
+            elif width == 3:
+                _solve_offsets(z, m, v, first, lo, hi, eta, accept, 3, n_pass, h, rho, omega,
+                               divv, n_iter)
+            else:
+                break
+            pending = 0
+            for i in range(lo, hi):
+                pending += 1 if n_iter[i - first] == -n_pass else 0
+            if pending == 0:
+                break
         for i in range(i0, i1):
             k = i - first
-            outside = i < lo or i >= hi
-            if outside or n_iter[k] == 0:            # 0: the pass did not converge it
-                if not _solve_walk(z, m, v, i, k, eta, accept, max_iter, 0 if outside else 1,
-                                   h, rho, omega, divv, n_iter):
+            if n_iter[k] <= 0:                       # pending, after -n_iter[k] passes
+                if not _solve_walk(z, m, v, i, k, eta, accept, max_iter, -n_iter[k], h, rho,
+                                   omega, divv, n_iter):
                     failed[ch] += 1
     return failed.sum()
 

@@ -103,7 +103,7 @@ def test_bad_files_are_one_line_errors(tmp_path, command):
 
 
 #: The kill test's run: outputs every 0.02 [t], a few seconds long.
-KILLED = ["--set", "particles.n_neutral=3600", "--set",
+KILLED = ["--set", "particles.n_neutral=5400", "--set",
           "output.times=[0.0,0.02,0.04,0.06,0.08,0.1,0.12,0.14,0.16,0.18,0.2]"]
 
 
