@@ -174,7 +174,7 @@ def _drift_offsets(z, h, hinv, vol, m, rho_i, B, v, c, lo, hi, width, form, alph
                      out_visc, out_diag)
 
 
-@njit(cache=True, parallel=True, fastmath=FASTMATH)
+@njit(cache=True, parallel=True)
 def drift_kernel(z, h, hinv, vol, m, rho_i, B, v, c, lo, hi, first, last, form, alpha_s, beta_s,
                  eps, correct, with_mag, out_mag, out_visc, out_diag):
     """Ion force per unit ion mass, magnetic and viscous parts; ``v_d = (mag + visc) / (gamma_AD rho_n)``.
@@ -193,6 +193,8 @@ def drift_kernel(z, h, hinv, vol, m, rho_i, B, v, c, lo, hi, first, last, form, 
     ``with_mag`` false skips the magnetic sum (``out_mag`` is left untouched): the second,
     viscous pass of the implicit drift needs only the viscous terms.
 
+    Compiled without fast-math flags, like :func:`slabsph.physics.hydro.force_kernel` (a
+    bitwise restart needs the same result from compiled and cached code).
     The ions run in fixed chunks. For the two passes of the default form (magnetic only,
     viscous only), a chunk whose ranges ``[lo, hi)`` reach at most two places sums those
     fixed offsets in a vectorised pass (pairs outside both supports add zero); the other
@@ -258,7 +260,7 @@ def _induction_offsets(z, hinv, vol, B, v, lo, hi, correct, out):
         out[au] = B[au] * (acc / moment if correct and moment > 0.0 else acc)
 
 
-@njit(cache=True, parallel=True, fastmath=FASTMATH)
+@njit(cache=True, parallel=True)
 def induction_kernel(z, hinv, vol, B, v, lo, hi, first, last, correct, out):
     """Eq. (14): ``dB_a/dt = sum_b (m_b / rho_i,b) B_a v_ab dW_ab/dz_a`` (ideal, following the
     ions; ``vol = m / rho_i``, ``hinv = 1 / h``), optionally normalised by the gradient's

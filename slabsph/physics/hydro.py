@@ -12,8 +12,11 @@ within a few places in index (:data:`MAX_OFFSET`): such a chunk takes a vectoris
 that sums a fixed number of offsets ``j = i -+ 1 .. width`` with a branch-free masked
 kernel (neighbours outside the support add zero); other chunks, the particles at the ends
 of the array and the few the density solve leaves unconverged walk outward over their
-neighbours one by one. The hot loops use :data:`slabsph.kernels.FASTMATH` (reassociation
-and FMA contraction, NaN-safe).
+neighbours one by one. The two parallel sweeps are compiled without fast-math flags, so
+their vectorised passes are IEEE-exact per particle: with reassociation allowed, a process
+that compiled them and one that loaded them from Numba's cache gave results that differed
+at round-off, which broke bitwise restarts. The scalar walks use
+:data:`slabsph.kernels.FASTMATH` (reassociation and FMA contraction, NaN-safe).
 
 Equations (SPEC section 3; paper section II):
 
@@ -269,7 +272,7 @@ def _solve_walk(z, m, v, i, k, eta, accept, max_iter, walks_before, h, rho, omeg
     return converged
 
 
-@njit(cache=True, parallel=True, fastmath=FASTMATH)
+@njit(cache=True, parallel=True)
 def density_h_kernel(z, m, v, first, last, eta, tol, max_iter, h, rho, omega, divv, n_iter):
     """Solve ``rho_i = sum_j m_j W(z_ij, h_i)`` with ``h_i = eta m_i / rho_i`` (eq. 3).
 
@@ -458,7 +461,7 @@ def _forces_walk(z, v, m, h, hinv, rho, c, alpha, pt, pg, right_reach, left_reac
     mu_max[k] = mumax
 
 
-@njit(cache=True, parallel=True, fastmath=FASTMATH)
+@njit(cache=True, parallel=True)
 def force_kernel(z, v, m, h, hinv, rho, c, alpha, p_force_term, p_gas_term, right_reach,
                  left_reach, beta_over_alpha, eps, first, last, acc, dudt, mu_max):
     """Pressure + viscous acceleration (eq. 12) and adiabatic + viscous du/dt of each particle.
