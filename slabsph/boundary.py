@@ -296,6 +296,25 @@ def boundary_bands(z, h, band: float, n_fit: int):
 
 
 @njit(cache=True)
+def surface_column_mass(m, n_lower, n_upper, out):
+    """Column mass of the particles near both surfaces of a z-sorted slab, the abscissa of
+    the band extrapolation (:func:`extrapolate_linear`): ``sigma_k = sum_{j<k} m_j + m_k/2``
+    for the first ``n_lower`` particles, and for the last ``n_upper`` the same measured
+    from the upper surface, ``sigma_k - M``. A line fitted and evaluated in ``sigma`` does
+    not see that constant, and the cost is that of the bands, not of the slab. The other
+    entries of ``out`` are left as they are."""
+    n = m.shape[0]
+    run = 0.0
+    for k in range(min(n_lower, n)):
+        run += m[k]
+        out[k] = run - 0.5 * m[k]
+    run = 0.0
+    for k in range(n - 1, max(n - n_upper, 0) - 1, -1):
+        run += m[k]
+        out[k] = 0.5 * m[k] - run
+
+
+@njit(cache=True)
 def extrapolate_linear(x, values, band_idx, fit_idx):
     """Replace ``values[band_idx]`` by the least-squares line through ``(x, values)[fit_idx]``.
 

@@ -3,8 +3,13 @@
 from __future__ import annotations
 
 import numpy as np
+from numba import njit, prange
 
 from .physics.gravity import slab_potential_energy
+
+#: Particles per chunk of :func:`_weighted_sums` (fixed: the sums do not depend on the
+#: number of threads).
+_SUM_CHUNK = 8192
 
 #: Column names of the ``.ev`` time series, in order (Phantom layout).
 EV_COLUMNS = (
@@ -72,3 +77,29 @@ def global_quantities(clock, ps, G: float = 0.0, boundary=None, p_ext: float = 0
         "ebudget": etot + clock.e_rad - clock.e_cr,
         "adstages": 0,
     }
+
+
+@njit(cache=True, parallel=True)
+def _weighted_sums(w, a, b, c):
+    n = w.shape[0]
+    n_chunks = (n + _SUM_CHUNK - 1) // _SUM_CHUNK
+    part = np.zeros((max(n_chunks, 1), 3))
+    for ch in prange(n_chunks):
+        sa = 0.0
+        sb = 0.0
+        sc = 0.0
+        for i in range(ch * _SUM_CHUNK, min((ch + 1) * _SUM_CHUNK, n)):
+            sa += w[i] * a[i]
+            sb += w[i] * b[i]
+            sc += w[i] * c[i]
+        part[ch, 0] = sa
+        part[ch, 1] = sb
+        part[ch, 2] = sc
+    return part[:, 0].sum(), part[:, 1].sum(), part[:, 2].sum()
+
+
+def mass_weighted_sums(m, a, b, c) -> tuple[float, float, float]:
+    """``(sum m a, sum m b, sum m c)``, in one parallel pass (fixed chunks, so the same on
+    any number of threads): the source powers of the energy budget."""
+    sa, sb, sc = _weighted_sums(m, a, b, c)
+    return float(sa), float(sb), float(sc)

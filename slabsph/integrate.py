@@ -60,6 +60,30 @@ def _euler_update(z, v, acc, u, dudt, h, divv, dt, evolve_u):
         h[i] = _predict_h(h[i], divv[i], dt)
 
 
+@njit(cache=True, parallel=True)
+def ion_predictor(z, v, v_start, B, dBdt, dBdt_start, dt, with_field):
+    """The ions' start of a step: ``v_start = v``, ``dBdt_start = dBdt``, and the Euler
+    predictor ``z += dt v`` (and ``B += dt dB/dt`` where eq. 14 integrates the field).
+    ``v`` is the velocity the step carries the ions with."""
+    for a in prange(z.shape[0]):
+        v_start[a] = v[a]
+        dBdt_start[a] = dBdt[a]
+        z[a] += dt * v[a]
+        if with_field:
+            B[a] += dt * dBdt[a]
+
+
+@njit(cache=True, parallel=True)
+def ion_corrector(z, v, v_start, B, dBdt, dBdt_start, dt, with_field):
+    """The trapezoidal correction of :func:`ion_predictor` with the end-of-step rates,
+    ``z += dt/2 (v - v_start)`` (and the same for ``B``)."""
+    half = 0.5 * dt
+    for a in prange(z.shape[0]):
+        z[a] += half * (v[a] - v_start[a])
+        if with_field:
+            B[a] += half * (dBdt[a] - dBdt_start[a])
+
+
 def leapfrog_step(ps, dt: float, evaluate, evolve_u: bool) -> None:
     _kick_drift(ps.z, ps.v, ps.acc, ps.v_half, ps.u, ps.dudt, ps.u_half, ps.h, ps.divv, dt, evolve_u)
     evaluate(ps)

@@ -22,7 +22,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
-from .kernels import FASTMATH, NORM_1D, SUPPORT, m4_h_terms
+from .kernels import FASTMATH, NORM_1D, SUPPORT, m4_h_moments_masked, m4_h_terms
 
 
 #: Targets per parallel chunk of :func:`pair_ranges` (each chunk walks its targets in order).
@@ -145,8 +145,10 @@ def support_reach(z, h, right_reach, left_reach):
 
 
 @njit(cache=True, parallel=True)
-def pair_ranges(zt, ht, zs, hs, lo, hi):
-    """Ranges ``[lo_t, hi_t)`` of sorted sources with ``|z_t - z_s| < 2 max(h_t, h_s)``.
+def pair_ranges(zt, ht, zs, hs, lo, hi, right_reach, left_reach):
+    """Ranges ``[lo_t, hi_t)`` of sorted sources with ``|z_t - z_s| < 2 max(h_t, h_s)``;
+    ``right_reach``, ``left_reach`` (as long as the sources) are work arrays that take the
+    sources' :func:`support_reach`.
 
     Gather part: searches for ``z_t -+ 2 h_t``. Scatter part: the running maximum
     of ``z_s + 2 h_s`` and the running minimum (from the right) of ``z_s - 2 h_s`` are
@@ -160,10 +162,7 @@ def pair_ranges(zt, ht, zs, hs, lo, hi):
     full binary searches at a chunk's first target and wherever ``z_t`` decreases or jumps
     ahead by more than ``2 h_t`` (unsorted targets: independent searches overlap better).
     """
-    ns = zs.shape[0]
     nt = zt.shape[0]
-    right_reach = np.empty(ns)
-    left_reach = np.empty(ns)
     support_reach(zs, hs, right_reach, left_reach)
     n_chunks = (nt + _CHUNK - 1) // _CHUNK
     for c in prange(n_chunks):
@@ -223,60 +222,161 @@ def _number_sums(zt_, zs, start, hinv):
     return s_w, s_h, s_hh
 
 
-@njit(cache=True, parallel=True, fastmath=FASTMATH)
-def number_density_h(zt, zs, first, last, h, eta, tol, max_iter, n_out, n_iter):
+@njit(cache=True, inline="always", fastmath=FASTMATH)
+def _halley_number_h(ht, hinv, eta, s_w, s_h, s_hh):
+    """Halley's update of ``h`` for the root of ``f(h) = n(h) - eta / h`` from the sums of
+    :func:`_number_sums` at ``ht`` (Newton where Halley's denominator fails, doubling where
+    the sums see no source or ``f' <= 0``), kept within a factor of 2 of ``ht``."""
+    n = NORM_1D * hinv * s_w
+    target = eta * hinv
+    f = n - target
+    f1 = -NORM_1D * hinv * hinv * s_h + target * hinv
+    f2 = NORM_1D * hinv * hinv * hinv * s_hh - 2.0 * target * hinv * hinv
+    denominator = 2.0 * f1 * f1 - f * f2
+    if n <= 0.0 or f1 <= 0.0:
+        hnew = 2.0 * ht
+    elif denominator > 0.0:
+        hnew = ht - 2.0 * f * f1 / denominator
+    else:
+        hnew = ht - f / f1
+    return min(max(hnew, 0.5 * ht), 2.0 * ht)
+
+
+#: Sources on either side of a target summed by the vectorised pass of
+#: :func:`number_density_h` (compiled for 3 and 4: with eta = 1.2 the support holds 2.4
+#: source spacings, so 3 on each side where the spacing is regular).
+NUMBER_WIDTHS = (3, 4)
+
+
+@njit(cache=True, inline="always", fastmath=FASTMATH)
+def _number_moments_at(zt_, zs, s, d, hinv):
+    """Masked moments ``w, q w', q^2 w''`` (:func:`slabsph.kernels.m4_h_moments_masked`) of
+    the sources ``s - d`` (left of the target) and ``s + d - 1``, summed."""
+    off = np.uintp(d)
+    wl, xl1, xl2, _, _, _, _ = m4_h_moments_masked((zt_ - zs[s - off]) * hinv)
+    wr, xr1, xr2, _, _, _, _ = m4_h_moments_masked((zs[s + off - np.uintp(1)] - zt_) * hinv)
+    return wl + wr, xl1 + xr1, xl2 + xr2
+
+
+@njit(cache=True, inline="always", fastmath=FASTMATH)
+def _number_window_sums(zt_, zs, s, hinv, width):
+    """The sums of :func:`_number_sums` over the fixed window of sources ``s - width .. s +
+    width - 1`` around the target's first source on its right, ``s`` (masked kernel: sources
+    outside the support add zero; with a constant ``width`` the offsets unroll and the loop
+    over targets vectorises)."""
+    a0, a1, a2 = _number_moments_at(zt_, zs, s, 1, hinv)
+    for d in (2, 3, 4):      # unrolled, the offsets beyond the constant width dead
+        if d <= width:
+            b0, b1, b2 = _number_moments_at(zt_, zs, s, d, hinv)
+            a0 += b0
+            a1 += b1
+            a2 += b2
+    return a0, a0 + a1, 2.0 * a0 + 4.0 * a1 + a2
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def _window_covers(zt, zs, h, start, t0, t1, width):
+    """Whether the window of :func:`_number_window_sums` holds every source within ``2 h_t``
+    of every target of ``[t0, t1)``: the sources ``s - width - 1`` and ``s + width`` exist and
+    lie outside the support (the sources are sorted). Branch-free, so the check vectorises.
+    (Not inlined: inlined into :func:`number_density_h`, it stops LLVM from vectorising the
+    pass that follows it.)"""
+    ns = zs.shape[0]
+    bad = 0
+    for t in range(t0, t1):
+        tu = np.uintp(t)           # unsigned indices: no wrap-around test, so it vectorises
+        s = start[tu]
+        radius = SUPPORT * h[tu]
+        inside = s > width and s + width < ns
+        jl = np.uintp(max(s - width - 1, 0))
+        jr = np.uintp(min(s + width, ns - 1))
+        outside = zt[tu] - zs[jl] >= radius and zs[jr] - zt[tu] >= radius
+        bad += 0 if (inside and outside) else 1
+    return bad == 0
+
+
+@njit(cache=True, inline="always", fastmath=FASTMATH)
+def _number_pass(zt, zs, h, start, t0, t1, eta, accept, width, n_out, n_iter):
+    """One vectorised Halley iteration of every target of ``[t0, t1)`` over its window:
+    converged targets (correction below ``accept h``) take the corrected ``h`` and
+    ``n_iter = 1``, the others ``h`` takes the Halley step and ``n_iter = -1`` (pending)."""
+    for t in range(t0, t1):
+        tu = np.uintp(t)           # unsigned indices: no wrap-around test, so it vectorises
+        ht = h[tu]
+        hinv = 1.0 / ht
+        s_w, s_h, s_hh = _number_window_sums(zt[tu], zs, np.uintp(start[tu]), hinv, width)
+        hnew = _halley_number_h(ht, hinv, eta, s_w, s_h, s_hh)
+        ok = abs(hnew - ht) < accept * ht
+        h[tu] = hnew
+        n_out[tu] = eta / hnew
+        n_iter[tu] = 1 if ok else -1
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def _number_walk(zt, zs, t, start, h, eta, accept, max_iter, walks_before, n_out, n_iter):
+    """Halley iterations of target ``t`` from ``h[t]`` by walks over its sources
+    (:func:`_number_sums`), after ``walks_before``; returns whether it converged."""
+    ht = h[t]
+    zt_ = zt[t]
+    it = walks_before
+    ok = False
+    while it < max_iter:
+        hinv = 1.0 / ht
+        s_w, s_h, s_hh = _number_sums(zt_, zs, start, hinv)
+        hnew = _halley_number_h(ht, hinv, eta, s_w, s_h, s_hh)
+        it += 1
+        converged = abs(hnew - ht) < accept * ht
+        ht = hnew
+        if converged:
+            ok = True
+            break
+    h[t] = ht
+    n_out[t] = eta / ht
+    n_iter[t] = it if ok else -1
+    return ok
+
+
+@njit(cache=True, parallel=True)
+def number_density_h(zt, zs, first, last, h, eta, tol, max_iter, n_out, n_iter, start):
     """Solve ``h_t = eta / n_t`` with ``n_t = sum_s W(|z_t - z_s|, h_t)`` for targets
     ``first <= t < last`` against sorted sources (which may be the targets themselves).
 
-    ``h`` holds initial guesses on entry. Halley's iteration, one walk over the sources per
+    ``h`` holds initial guesses on entry. Halley's iteration, one sum over the sources per
     step (as :func:`slabsph.physics.hydro.density_h_kernel`). Its error after a correction
     ``dh`` is O(dh^3), so the iteration stops once ``|dh| < tol^(2/3) h`` and takes that
     correction: the result is then good to O(tol^2), as a Newton iteration stopped at
-    ``tol`` is, and nothing else depends on the walk's sums (``n_t = eta / h_t``). The walk's starting source is found by a search that gallops from
-    the previous target's (targets are handled in sorted chunks). ``n_iter[t]`` is -1 where
-    the solve failed.
+    ``tol`` is, and nothing else depends on the sums (``n_t = eta / h_t``).
+
+    Targets run in fixed chunks. Each target's first source at or right of it goes into
+    ``start`` (a search that gallops from the previous target's). Where a window of 3 (or
+    4) sources on either side holds every source of every target of the chunk
+    (:func:`_window_covers`), the first iteration is a vectorised pass over that window
+    (:func:`_number_pass`); targets left pending, and those of other chunks, walk
+    (:func:`_number_walk`). ``n_iter[t]`` counts the iterations, -1 where the solve failed;
+    returns the number of failed solves.
     """
     n_targets = last - first
     n_chunks = (n_targets + _CHUNK - 1) // _CHUNK
     accept = tol ** (2.0 / 3.0)
+    failed = np.zeros(max(n_chunks, 1), dtype=np.int64)
     for c in prange(n_chunks):
         t0 = first + c * _CHUNK
         t1 = min(t0 + _CHUNK, last)
-        start = 0
+        s = np.searchsorted(zs, zt[t0], side="left")
+        start[t0] = s
+        for t in range(t0 + 1, t1):
+            s = search_from(zs, zt[t], s, False)
+            start[t] = s
+        passes = 1
+        if _window_covers(zt, zs, h, start, t0, t1, 3):
+            _number_pass(zt, zs, h, start, t0, t1, eta, accept, 3, n_out, n_iter)
+        elif _window_covers(zt, zs, h, start, t0, t1, 4):
+            _number_pass(zt, zs, h, start, t0, t1, eta, accept, 4, n_out, n_iter)
+        else:
+            passes = 0
         for t in range(t0, t1):
-            ht = h[t]
-            zt_ = zt[t]
-            if t == t0:
-                start = np.searchsorted(zs, zt_, side="left")
-            else:
-                start = search_from(zs, zt_, start, False)
-            it = 0
-            ok = False
-            while it < max_iter:
-                hinv = 1.0 / ht
-                s_w, s_h, s_hh = _number_sums(zt_, zs, start, hinv)
-                n = NORM_1D * hinv * s_w
-                target = eta * hinv
-                f = n - target
-                f1 = -NORM_1D * hinv * hinv * s_h + target * hinv
-                f2 = NORM_1D * hinv * hinv * hinv * s_hh - 2.0 * target * hinv * hinv
-                denominator = 2.0 * f1 * f1 - f * f2
-                if n <= 0.0 or f1 <= 0.0:
-                    hnew = 2.0 * ht
-                elif denominator > 0.0:
-                    hnew = ht - 2.0 * f * f1 / denominator
-                else:
-                    hnew = ht - f / f1
-                if hnew > 2.0 * ht:
-                    hnew = 2.0 * ht
-                elif hnew < 0.5 * ht:
-                    hnew = 0.5 * ht
-                it += 1
-                if abs(hnew - ht) < accept * ht:
-                    ht = hnew
-                    ok = True
-                    break
-                ht = hnew
-            h[t] = ht
-            n_out[t] = eta / ht
-            n_iter[t] = it if ok else -1
+            if passes == 0 or n_iter[t] < 0:
+                if not _number_walk(zt, zs, t, start[t], h, eta, accept, max_iter, passes, n_out,
+                                    n_iter):
+                    failed[c] += 1
+    return failed.sum()

@@ -24,8 +24,8 @@ from . import output, sts, units
 from .boundary import Boundary
 from .config import Config, load_config
 from .errors import SimulationError
-from .diagnostics import EV_COLUMNS, global_quantities
-from .integrate import INTEGRATORS
+from .diagnostics import EV_COLUMNS, global_quantities, mass_weighted_sums
+from .integrate import INTEGRATORS, ion_corrector, ion_predictor
 from .kernels import SUPPORT
 from .physics.eos import EquationOfState
 from .physics.cooling import CoolingModel
@@ -178,9 +178,8 @@ class Simulation:
         """Radiated, cosmic-ray and ambipolar heating power per unit area."""
         ps = self.neutrals
         if self.cooling is None:
-            return 0.0, 0.0, float(np.sum(ps.m * ps.heat_ad))
-        return (float(np.sum(ps.m * ps.cool)), float(np.sum(ps.m * ps.heat_cr)),
-                float(np.sum(ps.m * ps.heat_ad)))
+            return 0.0, 0.0, mass_weighted_sums(ps.m, ps.heat_ad, ps.heat_ad, ps.heat_ad)[0]
+        return mass_weighted_sums(ps.m, ps.cool, ps.heat_cr, ps.heat_ad)
 
     @property
     def t(self) -> float:
@@ -205,11 +204,8 @@ class Simulation:
                 # (Strang split: dt/2 here, dt/2 in the evaluation once the neutrals have moved)
                 if self._sts:
                     self._drift_first_half(dt)
-                ions.v_start[:] = ions.v_n if self._sts else ions.v
-                ions.dBdt_start[:] = ions.dBdt
-                ions.z += dt * ions.v_start
-                if eq14:
-                    ions.B += dt * ions.dBdt
+                ion_predictor(ions.z, ions.v_n if self._sts else ions.v, ions.v_start, ions.B,
+                              ions.dBdt, ions.dBdt_start, dt, eq14)
             if frozen:
                 self.evaluate(self.neutrals)
             else:
@@ -219,9 +215,8 @@ class Simulation:
         finally:
             self._sts_pending = None
         if ions is not None and self.cfg.run.integrator == "leapfrog" and not self._sts:
-            ions.z += 0.5 * dt * (ions.v - ions.v_start)
-            if eq14:
-                ions.B += 0.5 * dt * (ions.dBdt - ions.dBdt_start)
+            ion_corrector(ions.z, ions.v, ions.v_start, ions.B, ions.dBdt, ions.dBdt_start, dt,
+                          eq14)
         self.hydro.update_alpha(self.neutrals, dt, self._have_history)
         self._have_history = True
         # cumulative source energies, with the weights the integrator gives the rates

@@ -325,3 +325,54 @@ def neville_interpolate(zq, zs, fs, npts, out):
                     zb = zs[start + i + level]
                     p[i] = ((x - zb) * p[i] + (za - x) * p[i + 1]) / (za - zb)
             out[q] = p[0]
+
+
+# -- per-ion and per-neutral updates of the coupling (fused elementwise passes) -------------
+
+@njit(cache=True, parallel=True)
+def volumes_and_inverse_h(m, rho, h, vol_out, hinv_out):
+    """The SPH volumes ``V = m / rho`` and ``1 / h`` of the sources of a pair sum."""
+    for s in prange(m.shape[0]):
+        vol_out[s] = m[s] / rho[s]
+        hinv_out[s] = 1.0 / h[s]
+
+
+@njit(cache=True, parallel=True)
+def ion_masses_and_field(h, eta, rho_i, phi, field_from_flux, m, B):
+    """Eq. (5) in closed form, ``m_a = rho_i,a V_a`` with the number-density volume
+    ``V_a = h_a / eta``, and the field the ion's flux gives, ``B_a = phi_a / V_a``; without
+    ``field_from_flux`` (eq. 14 integrates B) the flux follows the field, ``phi_a = B_a V_a``."""
+    for a in prange(h.shape[0]):
+        vol = h[a] / eta
+        m[a] = rho_i[a] * vol
+        if field_from_flux:
+            B[a] = phi[a] / vol
+        else:
+            phi[a] = B[a] * vol
+
+
+@njit(cache=True, parallel=True)
+def magnetic_drift(mag, gamma_ad, rho_n, drag, v_d):
+    """The drift of eq. (10) without the ion viscosity, ``v_d = mag / (gamma_AD rho_n)``;
+    ``drag`` takes ``gamma_AD rho_n``."""
+    for a in prange(mag.shape[0]):
+        drag[a] = gamma_ad * rho_n[a]
+        v_d[a] = mag[a] / drag[a]
+
+
+@njit(cache=True, parallel=True)
+def implicit_viscous_drift(mag, visc, diag, drag, v_d):
+    """The drift with the ion viscosity's self term implicit,
+    ``v_d = (mag + visc(v*) + D v*) / (gamma_AD rho_n + D)``, from the predictor ``v* = v_d``."""
+    for a in prange(mag.shape[0]):
+        v_d[a] = (mag[a] + visc[a] + diag[a] * v_d[a]) / (drag[a] + diag[a])
+
+
+@njit(cache=True, parallel=True)
+def drag_and_heating(gamma_ad, rho_i, v_d, a_drag, heat_ad):
+    """The neutrals' drag acceleration ``gamma_AD rho_i v_d`` (eq. 11) and ambipolar heating
+    ``gamma_AD rho_i v_d^2`` (eq. 28)."""
+    for k in prange(v_d.shape[0]):
+        g = gamma_ad * rho_i[k]
+        a_drag[k] = g * v_d[k]
+        heat_ad[k] = g * (v_d[k] * v_d[k])

@@ -73,3 +73,14 @@ def cooling_kernel(rho, T, a0, a1, a2, b0, b1, b2, rho_ref, T_ref, out, beta_out
         beta = b0 + b1 * x + b2 * x * x
         beta_out[i] = beta
         out[i] = np.exp(_LN10 * (a0 + a1 * x + a2 * x * x) + beta * np.log(T[i] / T_ref))
+
+
+@njit(cache=True, parallel=True)
+def add_energy_sources(cool, gamma_cr, heat_ad, ad_heating, heat_cr, dudt):
+    """The energy equation's source, ``du/dt += Gamma_CR - Lambda [+ Gamma_AD]`` (eq. 20
+    with eq. 21's ``-Omega``); ``heat_cr`` takes the constant ``Gamma_CR``."""
+    for k in prange(dudt.shape[0]):
+        heat_cr[k] = gamma_cr
+        dudt[k] += gamma_cr - cool[k]
+        if ad_heating:
+            dudt[k] += heat_ad[k]

@@ -14,29 +14,51 @@ function is ``phi(d) = 2 pi G (d - d^2 / L)`` for separations ``0 <= d <= L``.
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 
-@njit(cache=True)
+#: Particles per chunk of the parallel prefix sum of :func:`slab_gravity` (fixed: the field
+#: does not depend on the number of threads).
+_SCAN_CHUNK = 16384
+
+
+@njit(cache=True, parallel=True)
 def slab_gravity(z, m, G, periodic, length, g):
-    """Fill ``g`` with the slab acceleration of particles sorted by ``z``."""
+    """Fill ``g`` with the slab acceleration of particles sorted by ``z``.
+
+    The mass below each particle is a parallel prefix sum: each chunk sums its own masses,
+    a serial pass over the chunks gives the mass below each chunk, and a second parallel
+    pass runs the sum on from there."""
     n = z.shape[0]
-    total = 0.0
-    for i in range(n):
-        total += m[i]
-    below = 0.0
-    for i in range(n):
-        g[i] = -2.0 * np.pi * G * (2.0 * below + m[i] - total)
-        below += m[i]
+    n_chunks = (n + _SCAN_CHUNK - 1) // _SCAN_CHUNK
+    below_chunk = np.zeros(n_chunks + 1)
+    for ch in prange(n_chunks):
+        s = 0.0
+        for i in range(ch * _SCAN_CHUNK, min((ch + 1) * _SCAN_CHUNK, n)):
+            s += m[i]
+        below_chunk[ch + 1] = s
+    for ch in range(n_chunks):
+        below_chunk[ch + 1] += below_chunk[ch]
+    total = below_chunk[n_chunks]
+    c = -2.0 * np.pi * G
+    slope = 4.0 * np.pi * G * total / length if periodic else 0.0
+    weighted = np.zeros(max(n_chunks, 1))
+    for ch in prange(n_chunks):
+        below = below_chunk[ch]
+        acc = 0.0
+        for i in range(ch * _SCAN_CHUNK, min((ch + 1) * _SCAN_CHUNK, n)):
+            gi = c * (2.0 * below + m[i] - total)
+            below += m[i]
+            if periodic:
+                gi += slope * z[i]
+                acc += m[i] * gi
+            g[i] = gi
+        weighted[ch] = acc
     if periodic:
-        rho_mean = total / length
-        mean = 0.0
-        for i in range(n):
-            g[i] += 4.0 * np.pi * G * rho_mean * z[i]
-            mean += m[i] * g[i]
-        mean /= total
-        for i in range(n):
-            g[i] -= mean
+        mean = weighted.sum() / total
+        for ch in prange(n_chunks):
+            for i in range(ch * _SCAN_CHUNK, min((ch + 1) * _SCAN_CHUNK, n)):
+                g[i] -= mean
 
 
 @njit(cache=True)

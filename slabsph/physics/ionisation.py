@@ -32,8 +32,12 @@ class IonisationLaw:
         """Ion density at neutral density ``rho`` (array)."""
         rho = np.ascontiguousarray(rho, dtype=np.float64)
         out = np.empty_like(rho)
-        ion_density(rho, self.code, self.epsilon, self.epsilon_prime, self.C, self.nu, out)
+        self.density_into(rho, out)
         return out
+
+    def density_into(self, rho, out) -> None:
+        """:meth:`__call__` into the preallocated ``out`` (contiguous float64 arrays)."""
+        ion_density(rho, self.code, self.epsilon, self.epsilon_prime, self.C, self.nu, out)
 
 
 @njit(cache=True, parallel=True)

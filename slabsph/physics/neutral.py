@@ -25,11 +25,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from .. import arrays
-from ..boundary import POSITION, SCALAR, VECTOR, boundary_bands, extrapolate_linear
+from ..boundary import (POSITION, SCALAR, VECTOR, boundary_bands, extrapolate_linear,
+                        surface_column_mass)
 from ..errors import SmoothingLengthError
 from ..kernels import SUPPORT
 from ..neighbours import support_reach
 from . import gravity, hydro
+from .cooling import add_energy_sources
 
 _SWITCH_CODES = {"constant": 0, "morris_monaghan": 1, "cullen_dehnen": 2}
 
@@ -105,10 +107,8 @@ class NeutralHydro:
         extrapolated at the boundary (the heating Gamma_AD of band particles already is)."""
         cool = self.cooling
         cool.cooling_into(ps.rho, self.eos.temperature(ps.u), ps.cool, ps.cool_beta)
-        ps.heat_cr[:] = cool.gamma_cr
-        ps.dudt += ps.heat_cr - ps.cool
-        if cool.ad_heating:
-            ps.dudt += ps.heat_ad
+        add_energy_sources(ps.cool, cool.gamma_cr, ps.heat_ad, cool.ad_heating, ps.heat_cr,
+                           ps.dudt)
 
     # -- density -------------------------------------------------------------------
     def density(self, ps) -> None:
@@ -180,7 +180,10 @@ class NeutralHydro:
         whatever the density profile, so the extrapolation keeps an equilibrium intact.
         """
         bands = boundary_bands(ps.z, ps.h, self.boundary.band, self.boundary.fit_particles)
-        sigma = np.cumsum(ps.m) - 0.5 * ps.m
+        (lower_band, lower_fit), (upper_band, upper_fit) = bands
+        sigma = self._work.get("sigma", ps.n)
+        surface_column_mass(ps.m, lower_band.size + lower_fit.size,
+                            upper_band.size + upper_fit.size, sigma)
         for band, fit in bands:
             for rate in (ps.acc, ps.dudt, ps.v_d, ps.heat_ad):
                 extrapolate_linear(sigma, rate, band, fit)

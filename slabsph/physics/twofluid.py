@@ -33,7 +33,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from .. import arrays
-from ..boundary import POSITION, SCALAR, VECTOR, band_size, extrapolate_linear
+from ..boundary import (POSITION, SCALAR, VECTOR, band_size, extrapolate_linear,
+                        surface_column_mass)
 from ..errors import SmoothingLengthError
 from ..kernels import SUPPORT
 from ..neighbours import number_density_h, pair_ranges
@@ -70,17 +71,17 @@ class TwoFluidParams:
 
 
 def _solve_h(zt, zs, first, last, h, prm, what, work):
-    n_out, it = work.get("solve_n", zt.shape[0]), work.get("solve_it", zt.shape[0], np.int64)
-    it[:] = 0
-    number_density_h(zt, zs, first, last, h, prm.eta, prm.h_tol, prm.h_max_iter, n_out, it)
-    if np.any(it[first:last] < 0):
+    n_out = work.get("solve_n", zt.shape[0])
+    it, start = work.many(("solve_it", "solve_start"), zt.shape[0], np.int64)
+    if number_density_h(zt, zs, first, last, h, prm.eta, prm.h_tol, prm.h_max_iter, n_out, it,
+                        start):
         bad = first + int(np.argmin(it[first:last]))
         raise SmoothingLengthError(f"{what}: smoothing length did not converge at z = {zt[bad]:.6g}")
 
 
 def _ranges(zt, ht, zs, hs, work, name):
     lo, hi = work.many((name + "_lo", name + "_hi"), zt.shape[0], np.int64)
-    pair_ranges(zt, ht, zs, hs, lo, hi)
+    pair_ranges(zt, ht, zs, hs, lo, hi, *work.many(("right_reach", "left_reach"), zs.shape[0]))
     return lo, hi
 
 
@@ -154,25 +155,26 @@ class TwoFluid:
             (neutrals.h_x, neutrals.m, neutrals.rho, neutrals.v, neutrals.c),
             (SCALAR, SCALAR, SCALAR, VECTOR, SCALAR),
             work.many(("hxn", "m_n", "rho_n", "v_n", "c_n"), n_ext_n))
-        vol_n = np.divide(m_n, rho_n, out=work.get("vol_n", n_ext_n))     # V = m / rho
-        hinv_xn = np.divide(1.0, hxn, out=work.get("hinv_xn", n_ext_n))
+        vol_n, hinv_xn = work.many(("vol_n", "hinv_xn"), n_ext_n)
+        ambipolar.volumes_and_inverse_h(m_n, rho_n, hxn, vol_n, hinv_xn)
         lo, hi = _ranges(ions.z, ions.h_x, zn, hxn, work, "ion_neutral")
         ambipolar.neutrals_at_targets(ions.z, ions.h_x, 0, ni, zn, hinv_xn, m_n, vol_n, v_n, c_n,
                                       lo, hi, ions.rho_n, ions.v_n, ions.c)
-        ions.rho_i[:] = self.law(ions.rho_n)
+        self.law.density_into(ions.rho_n, ions.rho_i)
 
         # -- boundary bands and bared ions (free slab) --------------------------------------
-        band = np.zeros(ni, dtype=bool)
+        # (the ions are sorted: both are the first n_lo and the last n_hi ions)
+        n_lo = n_hi = 0
         if not bnd.has_ghosts:
             # bared ions (beyond the last neutral) join the boundary region (paper, sec. II)
-            bared = (ions.z < neutrals.z[0]) | (ions.z > neutrals.z[-1])
-            ions.bared[:] = bared
-            band |= bared
+            n_lo = int(np.searchsorted(ions.z, neutrals.z[0], side="left"))
+            n_hi = ni - int(np.searchsorted(ions.z, neutrals.z[-1], side="right"))
+            ions.bared[:] = 0
+            ions.bared[:n_lo] = 1
+            ions.bared[ni - n_hi:] = 1
         if bnd.kind == "extrapolate":
-            n_lo = band_size(ions.z, ions.h, bnd.band, False)
-            n_hi = band_size(ions.z, ions.h, bnd.band, True)
-            band[:n_lo] = True
-            band[ni - n_hi:] = True
+            n_lo = max(n_lo, band_size(ions.z, ions.h, bnd.band, False))
+            n_hi = max(n_hi, band_size(ions.z, ions.h, bnd.band, True))
 
         # -- ion masses (eq. 5) and field ----------------------------------------------------
         # Each ion's volume is its SPH number-density volume V_a = 1 / sum_b W_ab = h_a / eta,
@@ -181,23 +183,19 @@ class TwoFluid:
         # an ion carries per volume, B_a = phi_a / V_a, so sum_a m_a B_a / rho_i,a = sum_a phi_a.
         # (Updating m by the ratio rho_i / sum_b m_b W_ab instead leaves odd-even mass modes
         # that the kernel sum cannot see, and B = phi rho_i / m then zigzags.)
-        vol = np.divide(ions.h, prm.eta, out=work.get("vol_real", ni))
-        np.multiply(ions.rho_i, vol, out=ions.m)
+        ambipolar.ion_masses_and_field(ions.h, prm.eta, ions.rho_i, ions.phi,
+                                       prm.induction == "flux" or initial, ions.m, ions.B)
         lo_ii, hi_ii = _ranges(zi, h_ii, zi, h_ii, work, "ion_ion")
         (m_i,) = lay_i.extended((ions.m,), (SCALAR,), (work.get("m_i", n_ext_i),))
         rho_sum = work.get("rho_sum", n_ext_i)
         ambipolar.gather_sum(zi, h_ii, lay_i.first, lay_i.last, m_i, lo_ii, hi_ii, rho_sum)
         ions.rho_sum[:] = rho_sum[real_i]
-        if prm.induction == "flux" or initial:
-            np.divide(ions.phi, vol, out=ions.B)
-        else:
-            np.multiply(ions.B, vol, out=ions.phi)
 
         # -- drift velocity (eq. 10 / eq. 7), ion velocity (eq. 13), induction (eq. 14) ----
         rho_i_e, B_e, c_e = lay_i.extended((ions.rho_i, ions.B, ions.c), (SCALAR, SCALAR, SCALAR),
                                            work.many(("rho_i_e", "B_e", "c_e"), n_ext_i))
-        hinv_ii = np.divide(1.0, h_ii, out=work.get("hinv_ii", n_ext_i))
-        vol_i = np.divide(m_i, rho_i_e, out=work.get("vol_i", n_ext_i))
+        vol_i, hinv_ii = work.many(("vol_i", "hinv_ii"), n_ext_i)
+        ambipolar.volumes_and_inverse_h(m_i, rho_i_e, h_ii, vol_i, hinv_ii)
         # The ion viscosity acts on the ion velocities relative to the neutral flow (the drift;
         # viscosity_velocity = "drift") or on the full ion velocities of eq. 13 ("ion"). It
         # depends on the drift itself: it is
@@ -210,21 +208,19 @@ class TwoFluid:
         ambipolar.drift_kernel(*kernel_args, zi, c_e, lo_ii, hi_ii, lay_i.first, lay_i.last,
                                prm.drift_form, 0.0, 0.0, prm.softening, prm.gradient_correction,
                                True, mag, visc, diag)
-        drag = np.multiply(prm.gamma_ad, ions.rho_n, out=work.get("drag", ni))
-        np.divide(mag[real_i], drag, out=ions.v_d)
+        drag = work.get("drag", ni)
+        ambipolar.magnetic_drift(mag[real_i], prm.gamma_ad, ions.rho_n, drag, ions.v_d)
         if prm.alpha_star > 0.0 or prm.beta_star > 0.0:
             v_rel = ions.v_d if prm.viscosity_on == "drift" else ions.v_n + ions.v_d
             (v_pred,) = lay_i.extended((v_rel,), (VECTOR,), (work.get("v_pred", n_ext_i),))
             ambipolar.drift_kernel(*kernel_args, v_pred, c_e, lo_ii, hi_ii, lay_i.first,
                                    lay_i.last, prm.drift_form, prm.alpha_star, prm.beta_star,
                                    prm.softening, prm.gradient_correction, False, mag, visc, diag)
-            d = diag[real_i]
             # (the viscous pass leaves mag untouched)
-            ions.v_d[:] = (mag[real_i] + visc[real_i] + d * ions.v_d) / (drag + d)
-        if band.any():
-            sigma_n = np.cumsum(neutrals.m) - 0.5 * neutrals.m
-            sigma_i = np.interp(ions.z, neutrals.z, sigma_n)
-            self._extrapolate_ion_bands(sigma_i, ions.v_d, band)
+            ambipolar.implicit_viscous_drift(mag[real_i], visc[real_i], diag[real_i], drag,
+                                             ions.v_d)
+        if n_lo + n_hi > 0:
+            self._extrapolate_ion_bands(ions, neutrals, n_lo, n_hi, work)
         np.add(ions.v_n, ions.v_d, out=ions.v)
         if induction is not None:
             v_ind = {"ion": ions.v, "neutral": ions.v_n, "drift": ions.v_d}[induction]
@@ -241,7 +237,7 @@ class TwoFluid:
         prm = self.params
         lay_i = ion_layout
         work = self._work
-        neutrals.rho_i[:] = self.law(neutrals.rho)
+        self.law.density_into(neutrals.rho, neutrals.rho_i)
         n_ext_i = lay_i.n_ext
         zi, vd_e = lay_i.extended((ions.z, ions.v_d), (POSITION, VECTOR), work.many(("zi", "vd_e"), n_ext_i))
 
@@ -251,23 +247,35 @@ class TwoFluid:
         else:
             hxi, m_i, rho_i_e = lay_i.extended((ions.h_x, ions.m, ions.rho_i), (SCALAR, SCALAR, SCALAR),
                                                work.many(("hxi", "m_i", "rho_i_e"), n_ext_i))
-            vol_i = np.divide(m_i, rho_i_e, out=work.get("vol_i", n_ext_i))      # V = m / rho_i
-            hinv_xi = np.divide(1.0, hxi, out=work.get("hinv_xi", n_ext_i))
+            vol_i, hinv_xi = work.many(("vol_i", "hinv_xi"), n_ext_i)
+            ambipolar.volumes_and_inverse_h(m_i, rho_i_e, hxi, vol_i, hinv_xi)   # V = m / rho_i
             lo_n, hi_n = _ranges(neutrals.z, neutrals.h_x, zi, hxi, work, "neutral_ion")
             ambipolar.shepard_interpolate(neutrals.z, neutrals.h_x, 0, neutrals.n, zi, hinv_xi,
                                           vol_i, vd_e, lo_n, hi_n, neutrals.v_d)
-        neutrals.a_drag[:] = prm.gamma_ad * neutrals.rho_i * neutrals.v_d
-        neutrals.heat_ad[:] = prm.gamma_ad * neutrals.rho_i * neutrals.v_d**2
+        ambipolar.drag_and_heating(prm.gamma_ad, neutrals.rho_i, neutrals.v_d, neutrals.a_drag,
+                                   neutrals.heat_ad)
 
     @staticmethod
-    def _extrapolate_ion_bands(sigma, values, band):
-        """Limited linear fit of ``values`` over the next inner ions, in the column-mass
-        coordinate (:func:`slabsph.boundary.extrapolate_linear`)."""
-        n = values.shape[0]
-        inner = np.nonzero(~band)[0]
-        if inner.size < 4:
+    def _extrapolate_ion_bands(ions, neutrals, n_lo, n_hi, work):
+        """Replace the drift of the first ``n_lo`` and last ``n_hi`` ions by a limited linear
+        fit over the next inner ions (:func:`slabsph.boundary.extrapolate_linear`), in the
+        neutrals' column-mass coordinate interpolated to the ions. Only the neutrals around
+        these ions are summed (:func:`slabsph.boundary.surface_column_mass`)."""
+        ni, nn = ions.n, neutrals.n
+        n_inner = ni - n_lo - n_hi
+        if n_inner < 4:
             raise ValueError("too few interior ions for the boundary extrapolation")
-        k = min(8, inner.size // 2)
-        idx = np.arange(n)
-        extrapolate_linear(sigma, values, np.nonzero(band & (idx < inner[0]))[0], inner[:k])
-        extrapolate_linear(sigma, values, np.nonzero(band & (idx > inner[-1]))[0], inner[-k:])
+        k = min(8, n_inner // 2)
+        z_n, z_i = neutrals.z, ions.z
+        # neutrals up to one beyond the deepest fit ion on either side
+        p_lo = min(nn, int(np.searchsorted(z_n, z_i[n_lo + k - 1], side="right")) + 1)
+        p_hi = max(0, int(np.searchsorted(z_n, z_i[ni - n_hi - k], side="left")) - 1)
+        sigma_n = work.get("sigma_n", nn)
+        surface_column_mass(neutrals.m, p_lo, nn - p_hi, sigma_n)
+        sigma = work.get("sigma_i", ni)
+        lower = np.arange(n_lo + k)
+        upper = np.arange(ni - n_hi - k, ni)
+        sigma[lower] = np.interp(z_i[lower], z_n[:p_lo], sigma_n[:p_lo])
+        sigma[upper] = np.interp(z_i[upper], z_n[p_hi:], sigma_n[p_hi:])
+        extrapolate_linear(sigma, ions.v_d, lower[:n_lo], lower[n_lo:])
+        extrapolate_linear(sigma, ions.v_d, upper[k:], upper[:k])

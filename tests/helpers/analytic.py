@@ -611,3 +611,12 @@ def m4_dwdr(r, h):
     if q < 2.0:
         return 2.0 / 3.0 / h**2 * (-0.75 * (2.0 - q) ** 2)
     return 0.0
+
+
+def m4_w(r, h):
+    """W of the 1D M4 cubic spline for an array of ``r >= 0``, written out from its
+    polynomials (independent of the package's kernel code)."""
+    q = np.asarray(r, dtype=float) / h
+    w = np.where(q < 1.0, 1.0 - 1.5 * q**2 + 0.75 * q**3,
+                 np.where(q < 2.0, 0.25 * (2.0 - q) ** 3, 0.0))
+    return 2.0 / 3.0 / h * w

@@ -33,3 +33,19 @@ def test_a_deep_wide_kernel_reaching_the_surface_counts(upper):
     z, h = _slab()
     h[-8 if upper else 7] = 4.0
     assert band_size(z, h, 4.0, upper) == 15
+
+
+def test_surface_column_mass_near_both_surfaces():
+    # sigma_k = sum_{j<k} m_j + m_k / 2 near the lower surface; near the upper one the same
+    # minus the total mass M; the entries in between are not touched
+    from slabsph.boundary import surface_column_mass
+
+    rng = np.random.default_rng(3)
+    m = rng.uniform(0.5, 2.0, 50)
+    sigma = np.cumsum(m) - 0.5 * m
+    out = np.full(50, np.nan)
+    surface_column_mass(m, 7, 9, out)
+    assert np.array_equal(out[:7], sigma[:7]), np.max(np.abs(out[:7] - sigma[:7]))
+    err = np.max(np.abs(out[-9:] - (sigma[-9:] - m.sum())))
+    assert err < 1e-13, f"upper column mass off by {err:.3g}"
+    assert np.isnan(out[7:-9]).all()

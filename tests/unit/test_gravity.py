@@ -70,3 +70,25 @@ def test_jeans_swindle_uniform_lattice_feels_no_force():
     zr = np.sort(rng.uniform(0, length, n))
     slab_gravity(zr, m, 1.0, True, length, g)
     assert abs(np.sum(m * g)) < 1e-12, "periodic gravity exerts a net force"
+
+
+@pytest.mark.parametrize("periodic", [False, True])
+def test_parallel_prefix_sum_across_chunks(periodic):
+    """Several chunks of the parallel prefix sum: against the formula of eq. (17) summed
+    with NumPy's serial cumulative sum (and the Jeans swindle's mean subtracted)."""
+    from slabsph.physics.gravity import _SCAN_CHUNK
+
+    rng = np.random.default_rng(5)
+    n = 2 * _SCAN_CHUNK + 77
+    length = 10.0
+    z = np.sort(rng.uniform(0.0, length, n))
+    m = rng.uniform(0.1, 10.0, n)
+    g = np.empty(n)
+    slab_gravity(z, m, 1.0, periodic, length, g)
+    below = np.cumsum(m) - m
+    ref = -2.0 * np.pi * (2.0 * below + m - m.sum())
+    if periodic:
+        ref += 4.0 * np.pi * m.sum() / length * z
+        ref -= np.sum(m * ref) / m.sum()
+    err = np.max(np.abs(g - ref)) / np.max(np.abs(ref))
+    assert err < DIRECT_TOL, f"chunked slab gravity differs from the serial sum by {err:.2e}"

@@ -80,7 +80,7 @@ def _reference(z, h, m, rho, B, v, c, form, correct):
 def ions():
     z, h, m, rho, B, v, c = fields = _ions()
     lo, hi = np.empty(z.shape[0], np.int64), np.empty(z.shape[0], np.int64)
-    pair_ranges(z, h, z, h, lo, hi)
+    pair_ranges(z, h, z, h, lo, hi, np.empty(z.size), np.empty(z.size))
     return fields, lo, hi
 
 

@@ -28,7 +28,7 @@ def test_ranges_match_brute_force(kind):
     z, h = _inputs(kind, n, rng)
     lo = np.empty(n, dtype=np.int64)
     hi = np.empty(n, dtype=np.int64)
-    pair_ranges(z, h, z, h, lo, hi)
+    pair_ranges(z, h, z, h, lo, hi, np.empty(z.size), np.empty(z.size))
     r = np.abs(z[:, None] - z[None, :])
     brute = r < 2.0 * np.maximum(h[:, None], h[None, :])
     missing = 0
@@ -54,7 +54,7 @@ def test_cross_species_ranges_match_brute_force(kind):
     zt = rng.permutation(zt)  # targets need not be sorted
     lo = np.empty(zt.size, dtype=np.int64)
     hi = np.empty(zt.size, dtype=np.int64)
-    pair_ranges(zt, ht, zs, hs, lo, hi)
+    pair_ranges(zt, ht, zs, hs, lo, hi, np.empty(zs.size), np.empty(zs.size))
     brute = np.abs(zt[:, None] - zs[None, :]) < 2.0 * np.maximum(ht[:, None], hs[None, :])
     for t in range(zt.size):
         idx = np.nonzero(brute[t])[0]
@@ -70,7 +70,7 @@ def test_number_density_h_keeps_the_neighbour_number():
     h = np.full(zs.size, 1.0 / n)
     dens = np.empty(zs.size)
     it = np.zeros(zs.size, dtype=np.int64)
-    number_density_h(zs, zs, 20, 20 + n, h, 1.2, 1e-10, 50, dens, it)
+    number_density_h(zs, zs, 20, 20 + n, h, 1.2, 1e-10, 50, dens, it, np.empty(zs.size, np.int64))
     inner = slice(20, 20 + n)
     assert np.all(it[inner] > 0), "number-density h solve failed"
     # lattice: the M4 number density is n (1 + 0.176%) at h = 1.2 / n (as for the density)
@@ -92,3 +92,42 @@ def test_support_reach_is_the_running_extremum(n):
     want_left = np.minimum.accumulate((z - 2.0 * h)[::-1])[::-1]
     assert np.array_equal(right, want_right), f"right reach off by {np.max(np.abs(right - want_right)):.2e}"
     assert np.array_equal(left, want_left), f"left reach off by {np.max(np.abs(left - want_left)):.2e}"
+
+
+def _brute_number_density(zt, zs, h):
+    from tests.helpers.analytic import m4_w
+
+    return np.array([np.sum(m4_w(np.abs(zt[t] - zs), h[t])) for t in range(zt.size)])
+
+
+@pytest.mark.parametrize("jitter, clustered", [(0.1, False), (0.4, False), (0.1, True)])
+def test_number_density_h_solves_against_direct_sums(jitter, clustered):
+    """Cross-species solve (targets between the sources) on a jittered lattice: both the
+    vectorised window pass (regular spacing, several chunks) and the walks (clustered
+    sources: windows too narrow) give ``h n(h) = eta`` with ``n`` summed directly."""
+    from slabsph.neighbours import _CHUNK, number_density_h
+
+    rng = np.random.default_rng(int(jitter * 10) + clustered)
+    ns = 3 * _CHUNK
+    spacing = np.ones(ns)
+    if clustered:
+        spacing[ns // 3:ns // 2] = 0.3     # 3 times denser: the guesses' windows are too narrow
+    zs = np.cumsum(spacing) + jitter * spacing * rng.uniform(-0.5, 0.5, ns)
+    zt = np.sort(rng.uniform(zs[10], zs[-10], 2 * _CHUNK + 17))
+    h = np.full(zt.size, 1.2) * rng.uniform(0.97, 1.03, zt.size)
+    dens = np.empty(zt.size)
+    it = np.zeros(zt.size, dtype=np.int64)
+    start = np.empty(zt.size, np.int64)
+    for guess in ("3% off", "1e-6 off"):       # a first solve, then from the previous h
+        if guess == "1e-6 off":
+            h *= 1.0 + 1e-6 * rng.uniform(-1.0, 1.0, zt.size)
+        number_density_h(zt, zs, 0, zt.size, h, 1.2, 1e-8, 50, dens, it, start)
+        assert np.all(it > 0), f"{np.sum(it <= 0)} solves failed ({guess})"
+        direct = _brute_number_density(zt, zs, h)
+        err = np.max(np.abs(h * direct / 1.2 - 1.0))
+        assert err < 1e-8, f"h n(h) / eta - 1 up to {err:.2e} ({guess})"
+        assert np.allclose(dens, 1.2 / h, rtol=1e-15)
+    # from the previous h one iteration converges: the vectorised pass where the spacing is
+    # regular, which then decides the result (the chunks around the denser stretch walk)
+    one = np.mean(it == 1)
+    assert one > 0.99, f"only {one:.1%} of the targets converged in one iteration"
