@@ -83,7 +83,7 @@ def global_quantities(clock, ps, G: float = 0.0, boundary=None, p_ext: float = 0
 def _weighted_sums(w, a, b, c):
     n = w.shape[0]
     n_chunks = (n + _SUM_CHUNK - 1) // _SUM_CHUNK
-    part = np.zeros((max(n_chunks, 1), 3))
+    part = np.empty((max(n_chunks, 1), 3))  # (np.zeros, .sum(): parallel regions of their own)
     for ch in prange(n_chunks):
         sa = 0.0
         sb = 0.0
@@ -95,7 +95,14 @@ def _weighted_sums(w, a, b, c):
         part[ch, 0] = sa
         part[ch, 1] = sb
         part[ch, 2] = sc
-    return part[:, 0].sum(), part[:, 1].sum(), part[:, 2].sum()
+    sa = 0.0
+    sb = 0.0
+    sc = 0.0
+    for ch in range(n_chunks):
+        sa += part[ch, 0]
+        sb += part[ch, 1]
+        sc += part[ch, 2]
+    return sa, sb, sc
 
 
 def mass_weighted_sums(m, a, b, c) -> tuple[float, float, float]:

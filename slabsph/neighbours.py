@@ -27,6 +27,9 @@ from .kernels import FASTMATH, NORM_1D, SUPPORT, m4_h_moments_masked, m4_h_terms
 
 #: Targets per parallel chunk of :func:`pair_ranges` (each chunk walks its targets in order).
 _CHUNK = 512
+#: Targets per parallel chunk of :func:`number_density_h`: smaller, as a chunk whose window
+#: reaches past either end of the sources walks (only the first and last do).
+_NUMBER_CHUNK = 128
 #: Largest galloping step of :func:`search_from` before it bisects the rest of the array.
 _GALLOP_MAX = 16
 
@@ -312,7 +315,7 @@ def _number_pass(zt, zs, h, start, t0, t1, eta, accept, width, n_out, n_iter):
         n_iter[tu] = 1 if ok else -1
 
 
-@njit(cache=True, fastmath=FASTMATH)
+@njit(cache=True, inline="always", fastmath=FASTMATH)
 def _number_walk(zt, zs, t, start, h, eta, accept, max_iter, walks_before, n_out, n_iter):
     """Halley iterations of target ``t`` from ``h[t]`` by walks over its sources
     (:func:`_number_sums`), after ``walks_before``; returns whether it converged."""
@@ -336,6 +339,21 @@ def _number_walk(zt, zs, t, start, h, eta, accept, max_iter, walks_before, n_out
     return ok
 
 
+@njit(cache=True, fastmath=FASTMATH)
+def _number_walks(zt, zs, t0, t1, start, h, eta, accept, max_iter, passes, n_out, n_iter):
+    """:func:`_number_walk` of every target of ``[t0, t1)`` (after ``passes`` vectorised
+    passes: those left pending); returns how many failed. One call per chunk: a call per
+    target costs more than its walk (array arguments are reference-counted), and inlined
+    into :func:`number_density_h` the walks stop LLVM from vectorising its pass."""
+    bad = 0
+    for t in range(t0, t1):
+        if passes == 0 or n_iter[t] < 0:
+            if not _number_walk(zt, zs, t, start[t], h, eta, accept, max_iter, passes, n_out,
+                                n_iter):
+                bad += 1
+    return bad
+
+
 @njit(cache=True, parallel=True)
 def number_density_h(zt, zs, first, last, h, eta, tol, max_iter, n_out, n_iter, start):
     """Solve ``h_t = eta / n_t`` with ``n_t = sum_s W(|z_t - z_s|, h_t)`` for targets
@@ -356,12 +374,14 @@ def number_density_h(zt, zs, first, last, h, eta, tol, max_iter, n_out, n_iter, 
     returns the number of failed solves.
     """
     n_targets = last - first
-    n_chunks = (n_targets + _CHUNK - 1) // _CHUNK
+    n_chunks = (n_targets + _NUMBER_CHUNK - 1) // _NUMBER_CHUNK
     accept = tol ** (2.0 / 3.0)
-    failed = np.zeros(max(n_chunks, 1), dtype=np.int64)
+    # (np.empty and explicit loops: with parallel=True, np.zeros and .sum() would each be
+    # a parallel region of their own, some microseconds per call)
+    failed = np.empty(max(n_chunks, 1), dtype=np.int64)
     for c in prange(n_chunks):
-        t0 = first + c * _CHUNK
-        t1 = min(t0 + _CHUNK, last)
+        t0 = first + c * _NUMBER_CHUNK
+        t1 = min(t0 + _NUMBER_CHUNK, last)
         s = np.searchsorted(zs, zt[t0], side="left")
         start[t0] = s
         for t in range(t0 + 1, t1):
@@ -374,9 +394,9 @@ def number_density_h(zt, zs, first, last, h, eta, tol, max_iter, n_out, n_iter, 
             _number_pass(zt, zs, h, start, t0, t1, eta, accept, 4, n_out, n_iter)
         else:
             passes = 0
-        for t in range(t0, t1):
-            if passes == 0 or n_iter[t] < 0:
-                if not _number_walk(zt, zs, t, start[t], h, eta, accept, max_iter, passes, n_out,
-                                    n_iter):
-                    failed[c] += 1
-    return failed.sum()
+        failed[c] = _number_walks(zt, zs, t0, t1, start, h, eta, accept, max_iter, passes,
+                                  n_out, n_iter)
+    total = 0
+    for c in range(n_chunks):
+        total += failed[c]
+    return total

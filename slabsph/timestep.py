@@ -18,14 +18,25 @@ _TINY = 1e-300
 _CHUNK = 4096
 
 
+@njit(cache=True, inline="always")
+def _smallest(per_chunk, n_chunks):
+    """The smallest of the first ``n_chunks`` values (infinite if none): a serial loop, as
+    in a ``parallel=True`` function ``np.full`` and ``.min()`` would each launch a parallel
+    region of their own (microseconds per call)."""
+    best = np.inf
+    for k in range(n_chunks):
+        best = min(best, per_chunk[k])
+    return best
+
+
 @njit(cache=True, parallel=True)
 def _neutral_limits(paper, h, v, c, acc, alpha, beta_over_alpha, mu_max, v_alfven, with_alfven):
     """``(min h / signal, min h / |a|)`` over the particles (chunked parallel minima).
     ``paper``: the signal is ``|v|``; else ``c + |v| + 1.2 (alpha c + beta mu_max) [+ v_A]``."""
     n = h.shape[0]
     n_chunks = (n + _CHUNK - 1) // _CHUNK
-    cour = np.full(n_chunks, np.inf)
-    accel = np.full(n_chunks, np.inf)
+    cour = np.empty(max(n_chunks, 1))       # (np.full and .min() would be parallel regions
+    accel = np.empty(max(n_chunks, 1))      # of their own: explicit loops, see _smallest)
     for k in prange(n_chunks):
         best_c = np.inf
         best_a = np.inf
@@ -40,7 +51,7 @@ def _neutral_limits(paper, h, v, c, acc, alpha, beta_over_alpha, mu_max, v_alfve
             best_a = min(best_a, h[i] / max(abs(acc[i]), _TINY))
         cour[k] = best_c
         accel[k] = best_a
-    return cour.min(), accel.min()
+    return _smallest(cour, n_chunks), _smallest(accel, n_chunks)
 
 
 def neutral_timestep(criteria: str, courant: float, h, v, c, acc, alpha, beta_over_alpha,
@@ -58,8 +69,8 @@ def _ion_limits(paper, h, h_x, B, rho_i, rho_n, c, v, gamma_ad):
     ``h = min(h, h_x)`` in the first; see :func:`ion_timestep`."""
     n = h.shape[0]
     n_chunks = (n + _CHUNK - 1) // _CHUNK
-    signal = np.full(n_chunks, np.inf)
-    diffusion = np.full(n_chunks, np.inf)
+    signal = np.empty(max(n_chunks, 1))
+    diffusion = np.empty(max(n_chunks, 1))
     for k in prange(n_chunks):
         best_s = np.inf
         best_d = np.inf
@@ -76,7 +87,7 @@ def _ion_limits(paper, h, h_x, B, rho_i, rho_n, c, v, gamma_ad):
             best_d = min(best_d, h[a] * h[a] / max(eta_ad, _TINY))
         signal[k] = best_s
         diffusion[k] = best_d
-    return signal.min(), diffusion.min()
+    return _smallest(signal, n_chunks), _smallest(diffusion, n_chunks)
 
 
 def ion_timestep(criteria: str, courant: float, ions, gamma_ad: float,
@@ -109,7 +120,7 @@ def _cooling_limit(u, cool, heat_cr, heat_ad, ad_heating, beta):
     :func:`cooling_timestep`."""
     n = u.shape[0]
     n_chunks = (n + _CHUNK - 1) // _CHUNK
-    best = np.full(n_chunks, np.inf)
+    best = np.empty(max(n_chunks, 1))
     for k in prange(n_chunks):
         b = np.inf
         for i in range(k * _CHUNK, min((k + 1) * _CHUNK, n)):
@@ -119,7 +130,7 @@ def _cooling_limit(u, cool, heat_cr, heat_ad, ad_heating, beta):
             scale = max(abs(net), abs(beta[i] * cool[i]))
             b = min(b, u[i] / max(scale, _TINY))
         best[k] = b
-    return best.min()
+    return _smallest(best, n_chunks)
 
 
 def cooling_timestep(courant: float, u, cool, heat_cr, heat_ad, ad_heating: bool, beta) -> float:

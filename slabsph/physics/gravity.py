@@ -31,7 +31,9 @@ def slab_gravity(z, m, G, periodic, length, g):
     pass runs the sum on from there."""
     n = z.shape[0]
     n_chunks = (n + _SCAN_CHUNK - 1) // _SCAN_CHUNK
-    below_chunk = np.zeros(n_chunks + 1)
+    # (np.empty and explicit loops: np.zeros and .sum() would be parallel regions of their own)
+    below_chunk = np.empty(n_chunks + 1)
+    below_chunk[0] = 0.0
     for ch in prange(n_chunks):
         s = 0.0
         for i in range(ch * _SCAN_CHUNK, min((ch + 1) * _SCAN_CHUNK, n)):
@@ -42,7 +44,7 @@ def slab_gravity(z, m, G, periodic, length, g):
     total = below_chunk[n_chunks]
     c = -2.0 * np.pi * G
     slope = 4.0 * np.pi * G * total / length if periodic else 0.0
-    weighted = np.zeros(max(n_chunks, 1))
+    weighted = np.empty(max(n_chunks, 1))
     for ch in prange(n_chunks):
         below = below_chunk[ch]
         acc = 0.0
@@ -55,7 +57,10 @@ def slab_gravity(z, m, G, periodic, length, g):
             g[i] = gi
         weighted[ch] = acc
     if periodic:
-        mean = weighted.sum() / total
+        mean = 0.0
+        for ch in range(n_chunks):
+            mean += weighted[ch]
+        mean /= total
         for ch in prange(n_chunks):
             for i in range(ch * _SCAN_CHUNK, min((ch + 1) * _SCAN_CHUNK, n)):
                 g[i] -= mean

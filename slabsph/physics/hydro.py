@@ -243,7 +243,7 @@ def _solve_offsets(z, m, v, first, lo, hi, eta, accept, width, n_pass, h, rho, o
             n_iter[k] = n_pass if ok else -n_pass
 
 
-@njit(cache=True, fastmath=FASTMATH)
+@njit(cache=True, inline="always", fastmath=FASTMATH)
 def _solve_walk(z, m, v, i, k, eta, accept, max_iter, walks_before, h, rho, omega, divv,
                 n_iter):
     """The h-solve of particle ``i`` (real index ``k``) from its guess ``h[k]`` by Halley walks
@@ -270,6 +270,21 @@ def _solve_walk(z, m, v, i, k, eta, accept, max_iter, walks_before, h, rho, omeg
                     h, rho, omega, divv)
     n_iter[k] = it if converged else -1
     return converged
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def _solve_walks(z, m, v, first, i0, i1, eta, accept, max_iter, h, rho, omega, divv, n_iter):
+    """:func:`_solve_walk` of the particles of the chunk ``[i0, i1)`` still pending
+    (``n_iter <= 0``, after ``-n_iter`` vectorised passes); returns how many failed. One
+    call per chunk, for the reasons of :func:`_forces_walks`."""
+    bad = 0
+    for i in range(i0, i1):
+        k = i - first
+        if n_iter[k] <= 0:
+            if not _solve_walk(z, m, v, i, k, eta, accept, max_iter, -n_iter[k], h, rho, omega,
+                               divv, n_iter):
+                bad += 1
+    return bad
 
 
 @njit(cache=True, parallel=True)
@@ -303,7 +318,8 @@ def density_h_kernel(z, m, v, first, last, eta, tol, max_iter, h, rho, omega, di
     accept = 0.5 * tol ** (1.0 / 3.0)
     n = z.shape[0]
     n_chunks = (last - first + SWEEP_CHUNK - 1) // SWEEP_CHUNK
-    failed = np.zeros(max(n_chunks, 1), dtype=np.int64)
+    # (np.empty and explicit loops: np.zeros and .sum() would be parallel regions of their own)
+    failed = np.empty(max(n_chunks, 1), dtype=np.int64)
     for ch in prange(n_chunks):
         i0 = first + ch * SWEEP_CHUNK
         i1 = min(i0 + SWEEP_CHUNK, last)
@@ -324,13 +340,12 @@ def density_h_kernel(z, m, v, first, last, eta, tol, max_iter, h, rho, omega, di
                 pending += 1 if n_iter[i - first] == -n_pass else 0
             if pending == 0:
                 break
-        for i in range(i0, i1):
-            k = i - first
-            if n_iter[k] <= 0:                       # pending, after -n_iter[k] passes
-                if not _solve_walk(z, m, v, i, k, eta, accept, max_iter, -n_iter[k], h, rho,
-                                   omega, divv, n_iter):
-                    failed[ch] += 1
-    return failed.sum()
+        failed[ch] = _solve_walks(z, m, v, first, i0, i1, eta, accept, max_iter, h, rho, omega,
+                                  divv, n_iter)
+    total = 0
+    for ch in range(n_chunks):
+        total += failed[ch]
+    return total
 
 
 @njit(cache=True, parallel=True)
@@ -431,7 +446,7 @@ def _forces_offsets(z, v, m, h, hinv, rho, c, alpha, pt, pg, beta_over_alpha, ep
         mu_max[k] = mumax
 
 
-@njit(cache=True, fastmath=FASTMATH)
+@njit(cache=True, inline="always", fastmath=FASTMATH)
 def _forces_walk(z, v, m, h, hinv, rho, c, alpha, pt, pg, right_reach, left_reach,
                  beta_over_alpha, eps, i, k, acc, dudt, mu_max):
     """The rates of particle ``i`` (real index ``k``) from a walk outward over its neighbours,
@@ -459,6 +474,19 @@ def _forces_walk(z, v, m, h, hinv, rho, c, alpha, pt, pg, right_reach, left_reac
     acc[k] = a
     dudt[k] = du
     mu_max[k] = mumax
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def _forces_walks(z, v, m, h, hinv, rho, c, alpha, pt, pg, right_reach, left_reach,
+                  beta_over_alpha, eps, first, i0, i1, lo, hi, acc, dudt, mu_max):
+    """:func:`_forces_walk` of the particles of the chunk ``[i0, i1)`` outside its vectorised
+    part ``[lo, hi)``. One call per chunk: a call per particle costs more than its walk
+    (array arguments are reference-counted), and inlined into :func:`force_kernel` the
+    walks stop LLVM from vectorising its offset pass."""
+    for i in range(i0, i1):
+        if i < lo or i >= hi:
+            _forces_walk(z, v, m, h, hinv, rho, c, alpha, pt, pg, right_reach, left_reach,
+                         beta_over_alpha, eps, i, i - first, acc, dudt, mu_max)
 
 
 @njit(cache=True, parallel=True)
@@ -491,11 +519,8 @@ def force_kernel(z, v, m, h, hinv, rho, c, alpha, p_force_term, p_gas_term, righ
         elif width == 3:
             _forces_offsets(z, v, m, h, hinv, rho, c, alpha, p_force_term, p_gas_term,
                             beta_over_alpha, eps, first, lo, hi, 3, acc, dudt, mu_max)
-        for i in range(i0, i1):
-            if i < lo or i >= hi:
-                _forces_walk(z, v, m, h, hinv, rho, c, alpha, p_force_term, p_gas_term,
-                             right_reach, left_reach, beta_over_alpha, eps, i, i - first,
-                             acc, dudt, mu_max)
+        _forces_walks(z, v, m, h, hinv, rho, c, alpha, p_force_term, p_gas_term, right_reach,
+                      left_reach, beta_over_alpha, eps, first, i0, i1, lo, hi, acc, dudt, mu_max)
 
 
 @njit(cache=True, parallel=True)

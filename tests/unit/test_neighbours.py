@@ -105,7 +105,7 @@ def test_number_density_h_solves_against_direct_sums(jitter, clustered):
     """Cross-species solve (targets between the sources) on a jittered lattice: both the
     vectorised window pass (regular spacing, several chunks) and the walks (clustered
     sources: windows too narrow) give ``h n(h) = eta`` with ``n`` summed directly."""
-    from slabsph.neighbours import _CHUNK, number_density_h
+    from slabsph.neighbours import _NUMBER_CHUNK as _CHUNK, number_density_h
 
     rng = np.random.default_rng(int(jitter * 10) + clustered)
     ns = 3 * _CHUNK
