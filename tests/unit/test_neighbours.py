@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from slabsph.neighbours import _SCAN_CHUNK, pair_ranges, support_reach
+from slabsph.neighbours import _CHUNK, _SCAN_CHUNK, pair_ranges, support_reach
 
 
 def _inputs(kind, n, rng):
@@ -15,16 +15,19 @@ def _inputs(kind, n, rng):
         # h roughly inversely proportional to the local density, with scatter
         dens = np.gradient(np.arange(n), z)
         h = 1.2 / np.maximum(dens, 1.0) * rng.uniform(0.7, 1.5, n)
+    elif kind == "jittered":  # regular spacing, h close to 1.2 spacings (as in the runs)
+        z = np.sort((np.arange(n) + rng.uniform(-0.2, 0.2, n)) / n)
+        h = 1.2 / n * rng.uniform(0.95, 1.05, n)
     else:  # sorted lattice with smoothly varying h
         z = np.linspace(0.0, 1.0, n)
         h = (1.0 + 5.0 * z**2) * 1.2 / n
     return z, h
 
 
-@pytest.mark.parametrize("kind", ["random", "clustered", "sorted"])
+@pytest.mark.parametrize("kind", ["random", "clustered", "sorted", "jittered"])
 def test_ranges_match_brute_force(kind):
     rng = np.random.default_rng(7)
-    n = 600
+    n = 3 * _CHUNK if kind == "jittered" else 600
     z, h = _inputs(kind, n, rng)
     lo = np.empty(n, dtype=np.int64)
     hi = np.empty(n, dtype=np.int64)
@@ -46,12 +49,18 @@ def test_ranges_match_brute_force(kind):
     assert np.array_equal(found & brute, brute), "pair search is not symmetric"
 
 
-@pytest.mark.parametrize("kind", ["random", "clustered", "sorted"])
+@pytest.mark.parametrize("kind", ["random", "clustered", "sorted", "jittered"])
 def test_cross_species_ranges_match_brute_force(kind):
     rng = np.random.default_rng(11)
-    zs, hs = _inputs(kind, 400, rng)
-    zt, ht = _inputs("random", 300, rng)
-    zt = rng.permutation(zt)  # targets need not be sorted
+    if kind == "jittered":
+        # both species on jittered lattices of the same spacing, as ions and neutrals are
+        zs, hs = _inputs(kind, 3 * _CHUNK, rng)
+        zt, ht = _inputs(kind, 3 * _CHUNK, rng)
+        zt = zt + 0.5 / zt.size
+    else:
+        zs, hs = _inputs(kind, 400, rng)
+        zt, ht = _inputs("random", 300, rng)
+        zt = rng.permutation(zt)  # targets need not be sorted
     lo = np.empty(zt.size, dtype=np.int64)
     hi = np.empty(zt.size, dtype=np.int64)
     pair_ranges(zt, ht, zs, hs, lo, hi, np.empty(zs.size), np.empty(zs.size))
