@@ -35,15 +35,80 @@ def _dw_sym(r, hinv_1, hinv_2):
                             + m4_dshape_masked(r * hinv_2) * hinv_2 * hinv_2)
 
 
-@njit(cache=True, parallel=True, fastmath=FASTMATH)
-def neutrals_at_targets(zt, ht, first, last, zs, hinv_s, m, vol, v, c, lo, hi, rho_out, v_out,
+@njit(cache=True, inline="always", fastmath=FASTMATH)
+def _w_sym_masked(r, hinv_1, hinv_2):
+    """:func:`_w_sym` for any ``r >= 0``, branch-free (``w = (2-q)_+^3/4 - (1-q)_+^3``)."""
+    a1 = max(2.0 - r * hinv_1, 0.0)
+    b1 = max(1.0 - r * hinv_1, 0.0)
+    a2 = max(2.0 - r * hinv_2, 0.0)
+    b2 = max(1.0 - r * hinv_2, 0.0)
+    return 0.5 * NORM_1D * ((0.25 * a1 * a1 * a1 - b1 * b1 * b1) * hinv_1
+                            + (0.25 * a2 * a2 * a2 - b2 * b2 * b2) * hinv_2)
+
+
+#: Sources per target summed by the vectorised pass of :func:`neutrals_at_targets`: the
+#: ion-neutral ranges hold about 5 neutrals where the spacings are regular.
+TARGET_WINDOW = 6
+#: Targets per parallel chunk of :func:`neutrals_at_targets`.
+_TARGET_CHUNK = 256
+
+
+@njit(cache=True)
+def _ranges_fit(lo, hi, t0, t1, window, n_sources):
+    """Whether every range ``[lo_t, hi_t)`` of ``[t0, t1)`` holds at most ``window`` sources
+    and ``lo_t + window`` sources exist (not inlined: see
+    :func:`slabsph.neighbours._window_covers`)."""
+    bad = 0
+    for t in range(t0, t1):
+        bad += 0 if (hi[t] - lo[t] <= window and lo[t] + window <= n_sources) else 1
+    return bad == 0
+
+
+@njit(cache=True, inline="always", fastmath=FASTMATH)
+def _neutral_sums(zt_, hinv_t, s, zs, hinv_s, m, vol, v, c, valid):
+    """Source ``s``'s terms of the sums of :func:`neutrals_at_targets`, zero unless ``valid``."""
+    w = _w_sym_masked(abs(zt_ - zs[s]), hinv_t, hinv_s[s])
+    w = w if valid else 0.0
+    wv = vol[s] * w
+    return m[s] * w, wv * v[s], wv * c[s], wv
+
+
+@njit(cache=True, inline="always", fastmath=FASTMATH)
+def _store_neutral_state(t, rho_t, num_v, num_c, den, rho_out, v_out, c_out):
+    rho_out[t] = rho_t
+    v_out[t] = num_v / den if den > 0.0 else np.nan
+    c_out[t] = num_c / den if den > 0.0 else np.nan
+
+
+@njit(cache=True, inline="always", fastmath=FASTMATH)
+def _neutral_window_pass(zt, ht, t0, t1, zs, hinv_s, m, vol, v, c, lo, hi, rho_out, v_out,
+                         c_out):
+    """The sums of :func:`neutrals_at_targets` over the fixed window of
+    :data:`TARGET_WINDOW` sources from ``lo_t`` (masked beyond ``hi_t``); vectorises."""
+    for t in range(t0, t1):
+        tu = np.uintp(t)
+        zt_ = zt[tu]
+        hinv_t = 1.0 / ht[tu]
+        s0 = lo[tu]
+        end = hi[tu]
+        rho_t, num_v, num_c, den = _neutral_sums(zt_, hinv_t, np.uintp(s0), zs, hinv_s, m, vol,
+                                                 v, c, s0 < end)
+        for d in (1, 2, 3, 4, 5):       # unrolled: TARGET_WINDOW = 6 sources in all
+            r, nv, nc, dn = _neutral_sums(zt_, hinv_t, np.uintp(s0 + d), zs, hinv_s, m, vol,
+                                          v, c, s0 + d < end)
+            rho_t += r
+            num_v += nv
+            num_c += nc
+            den += dn
+        _store_neutral_state(tu, rho_t, num_v, num_c, den, rho_out, v_out, c_out)
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def _neutral_range_sums(zt, ht, t0, t1, zs, hinv_s, m, vol, v, c, lo, hi, rho_out, v_out,
                         c_out):
-    """The neutral state at the ions, one pass over the ion-neutral pairs:
-    ``rho_out = sum_s m_s W_ts`` (eq. 3's density at the ions) and the Shepard-normalised
-    interpolations ``sum_s V_s f_s W_ts / sum_s V_s W_ts`` of the velocity and sound speed
-    (:func:`shepard_interpolate`; ``V = m / rho``). ``hinv_s`` are the sources' ``1 / h``.
-    Targets without sources get NaN."""
-    for t in prange(first, last):
+    """The sums of :func:`neutrals_at_targets` over each target's whole range (one call
+    per chunk, as the walks of the neutral sweeps)."""
+    for t in range(t0, t1):
         rho_t = 0.0
         num_v = 0.0
         num_c = 0.0
@@ -56,9 +121,32 @@ def neutrals_at_targets(zt, ht, first, last, zs, hinv_s, m, vol, v, c, lo, hi, r
             num_v += wv * v[s]
             num_c += wv * c[s]
             den += wv
-        rho_out[t] = rho_t
-        v_out[t] = num_v / den if den > 0.0 else np.nan
-        c_out[t] = num_c / den if den > 0.0 else np.nan
+        _store_neutral_state(t, rho_t, num_v, num_c, den, rho_out, v_out, c_out)
+
+
+@njit(cache=True, parallel=True)
+def neutrals_at_targets(zt, ht, first, last, zs, hinv_s, m, vol, v, c, lo, hi, rho_out, v_out,
+                        c_out):
+    """The neutral state at the ions, one pass over the ion-neutral pairs:
+    ``rho_out = sum_s m_s W_ts`` (eq. 3's density at the ions) and the Shepard-normalised
+    interpolations ``sum_s V_s f_s W_ts / sum_s V_s W_ts`` of the velocity and sound speed
+    (:func:`shepard_interpolate`; ``V = m / rho``). ``hinv_s`` are the sources' ``1 / h``.
+    Targets without sources get NaN.
+
+    In chunks of targets whose ranges hold at most :data:`TARGET_WINDOW` sources the sums
+    run over that fixed window from each range's start, masked beyond its end, which
+    vectorises; other chunks sum each range as it is."""
+    n_chunks = (last - first + _TARGET_CHUNK - 1) // _TARGET_CHUNK
+    ns = zs.shape[0]
+    for ch in prange(n_chunks):
+        t0 = first + ch * _TARGET_CHUNK
+        t1 = min(t0 + _TARGET_CHUNK, last)
+        if _ranges_fit(lo, hi, t0, t1, TARGET_WINDOW, ns):
+            _neutral_window_pass(zt, ht, t0, t1, zs, hinv_s, m, vol, v, c, lo, hi, rho_out,
+                                 v_out, c_out)
+        else:
+            _neutral_range_sums(zt, ht, t0, t1, zs, hinv_s, m, vol, v, c, lo, hi, rho_out,
+                                v_out, c_out)
 
 
 @njit(cache=True, parallel=True, fastmath=FASTMATH)
@@ -293,38 +381,68 @@ def induction_kernel(z, hinv, vol, B, v, lo, hi, first, last, correct, out):
 _NEVILLE_CHUNK = 512
 
 
-@njit(cache=True, parallel=True, fastmath=FASTMATH)
-def neville_interpolate(zq, zs, fs, npts, out):
+@njit(cache=True, inline="always")
+def _neville4_pass(zq, zs, fs, start, q0, q1, out):
+    """:func:`neville_interpolate` through 4 points (the default), written out: the loop
+    over the queries vectorises. The operations are those of the general tableau."""
+    for q in range(q0, q1):
+        qu = np.uintp(q)
+        x = zq[qu]
+        s = np.uintp(start[qu])
+        z0 = zs[s]
+        z1 = zs[s + np.uintp(1)]
+        z2 = zs[s + np.uintp(2)]
+        z3 = zs[s + np.uintp(3)]
+        p0 = ((x - z1) * fs[s] + (z0 - x) * fs[s + np.uintp(1)]) / (z0 - z1)
+        p1 = ((x - z2) * fs[s + np.uintp(1)] + (z1 - x) * fs[s + np.uintp(2)]) / (z1 - z2)
+        p2 = ((x - z3) * fs[s + np.uintp(2)] + (z2 - x) * fs[s + np.uintp(3)]) / (z2 - z3)
+        p0 = ((x - z2) * p0 + (z0 - x) * p1) / (z0 - z2)
+        p1 = ((x - z3) * p1 + (z1 - x) * p2) / (z1 - z3)
+        out[qu] = ((x - z3) * p0 + (z0 - x) * p1) / (z0 - z3)
+
+
+@njit(cache=True)
+def _neville_tableau(zq, zs, fs, start, q0, q1, k, out):
+    """:func:`neville_interpolate` through ``k`` points, the tableau of Press et al. (1992,
+    section 3.1) per query."""
+    p = np.empty(k)
+    for q in range(q0, q1):
+        x = zq[q]
+        s = start[q]
+        for i in range(k):
+            p[i] = fs[s + i]
+        for level in range(1, k):
+            for i in range(k - level):
+                za = zs[s + i]
+                zb = zs[s + i + level]
+                p[i] = ((x - zb) * p[i] + (za - x) * p[i + 1]) / (za - zb)
+        out[q] = p[0]
+
+
+@njit(cache=True, parallel=True)
+def neville_interpolate(zq, zs, fs, npts, out, start):
     """Polynomial interpolation of ``fs(zs)`` at ``zq`` through the ``npts`` nearest sorted
     sources (Neville's algorithm, Press et al. 1992 section 3.1), as the paper does for
     the drift velocity at the neutrals. Near the ends the window is shifted inwards.
     Sorted queries are handled in parallel chunks, each searching from the previous
-    query's source index.
+    query's source index; ``start`` (int, as long as ``zq``) takes each query's first
+    point. Through 4 points the tableau is written out and vectorises.
     """
     ns = zs.shape[0]
     nq = zq.shape[0]
     k = min(npts, ns)
     n_chunks = (nq + _NEVILLE_CHUNK - 1) // _NEVILLE_CHUNK
     for c in prange(n_chunks):
-        p = np.empty(k)
-        j = 0
         q0 = c * _NEVILLE_CHUNK
-        for q in range(q0, min(q0 + _NEVILLE_CHUNK, nq)):
-            x = zq[q]
-            j = np.searchsorted(zs, x) if q == q0 else search_from(zs, x, j, False)
-            start = j - k // 2
-            if start < 0:
-                start = 0
-            if start > ns - k:
-                start = ns - k
-            for i in range(k):
-                p[i] = fs[start + i]
-            for level in range(1, k):
-                for i in range(k - level):
-                    za = zs[start + i]
-                    zb = zs[start + i + level]
-                    p[i] = ((x - zb) * p[i] + (za - x) * p[i + 1]) / (za - zb)
-            out[q] = p[0]
+        q1 = min(q0 + _NEVILLE_CHUNK, nq)
+        j = 0
+        for q in range(q0, q1):
+            j = np.searchsorted(zs, zq[q]) if q == q0 else search_from(zs, zq[q], j, False)
+            start[q] = min(max(j - k // 2, 0), ns - k)
+        if k == 4:
+            _neville4_pass(zq, zs, fs, start, q0, q1, out)
+        else:
+            _neville_tableau(zq, zs, fs, start, q0, q1, k, out)
 
 
 # -- per-ion and per-neutral updates of the coupling (fused elementwise passes) -------------

@@ -243,7 +243,8 @@ class TwoFluid:
 
         # -- drift at the neutrals, drag (eq. 11) and heating (eq. 28) --------------------
         if prm.neutral_drift == "neville":
-            ambipolar.neville_interpolate(neutrals.z, zi, vd_e, prm.neville_points, neutrals.v_d)
+            ambipolar.neville_interpolate(neutrals.z, zi, vd_e, prm.neville_points, neutrals.v_d,
+                                          work.get("neville_start", neutrals.n, np.int64))
         else:
             hxi, m_i, rho_i_e = lay_i.extended((ions.h_x, ions.m, ions.rho_i), (SCALAR, SCALAR, SCALAR),
                                                work.many(("hxi", "m_i", "rho_i_e"), n_ext_i))

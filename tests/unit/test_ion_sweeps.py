@@ -114,3 +114,65 @@ def test_induction_matches_all_pairs(ions, correct):
     induction_kernel(z, 1.0 / h, m / rho, B, v, lo, hi, 0, n, correct, out)
     err = _err(out, ref["dbdt"])
     assert err < 1e-12, f"induction rate differs from the all-pairs sum by {err:.2e}"
+
+
+@pytest.mark.parametrize("npts", [3, 4, 5])
+def test_neville_is_exact_for_polynomials_of_its_degree(npts):
+    """Neville interpolation through ``npts`` points reproduces a polynomial of degree
+    ``npts - 1`` exactly (to round-off), at queries between and beyond the sources (the
+    window shifted inwards at the ends); several chunks, and both the written-out 4-point
+    pass and the general tableau."""
+    from slabsph.physics.ambipolar import _NEVILLE_CHUNK, neville_interpolate
+
+    rng = np.random.default_rng(npts)
+    ns = 3 * _NEVILLE_CHUNK
+    zs = np.sort(np.arange(ns) + rng.uniform(-0.3, 0.3, ns)) / ns
+    coeffs = rng.uniform(-1.0, 1.0, npts)
+    fs = np.polyval(coeffs, zs)
+    zq = np.sort(rng.uniform(-0.01, 1.01, 2 * _NEVILLE_CHUNK + 31))
+    out = np.empty(zq.size)
+    neville_interpolate(zq, zs, fs, npts, out, np.empty(zq.size, np.int64))
+    err = np.max(np.abs(out - np.polyval(coeffs, zq)))
+    assert err < 1e-10, f"Neville through {npts} points off by {err:.2e} on a degree-{npts - 1} polynomial"
+
+
+@pytest.mark.parametrize("clustered", [False, True])
+def test_neutrals_at_targets_against_all_pairs(clustered):
+    """Density, velocity and sound speed of the neutrals at the ions against all-pairs sums
+    of the symmetrised kernel: on jittered lattices of the same spacing the chunks take the
+    fixed-window pass (checked), and a 3x denser stretch sends its chunks through the
+    whole ranges."""
+    from slabsph.neighbours import pair_ranges
+    from slabsph.physics.ambipolar import (TARGET_WINDOW, _TARGET_CHUNK, _ranges_fit,
+                                           neutrals_at_targets)
+    from tests.helpers.analytic import m4_w
+
+    rng = np.random.default_rng(17 + clustered)
+    ns = 3 * _TARGET_CHUNK
+    spacing = np.ones(ns)
+    if clustered:
+        spacing[ns // 3:ns // 2] = 0.3
+    zs = np.cumsum(spacing) + 0.2 * spacing * rng.uniform(-0.5, 0.5, ns)
+    hs = 1.2 * spacing * rng.uniform(0.97, 1.03, ns)
+    zt = np.sort(rng.uniform(zs[3], zs[-4], ns - 20))
+    ht = np.interp(zt, zs, hs) * rng.uniform(0.97, 1.03, zt.size)
+    m = rng.uniform(0.8, 1.2, ns)
+    rho = rng.uniform(0.9, 1.1, ns)
+    v = np.sin(zs / 40.0)
+    c = 1.0 + 0.2 * np.cos(zs / 25.0)
+    lo = np.empty(zt.size, np.int64)
+    hi = np.empty(zt.size, np.int64)
+    pair_ranges(zt, ht, zs, hs, lo, hi, np.empty(ns), np.empty(ns))
+    out = [np.empty(zt.size) for _ in range(3)]
+    neutrals_at_targets(zt, ht, 0, zt.size, zs, 1.0 / hs, m, m / rho, v, c, lo, hi, *out)
+    r = np.abs(zt[:, None] - zs[None, :])
+    w = 0.5 * (m4_w(r, ht[:, None]) + m4_w(r, hs[None, :]))
+    wv = w * (m / rho)[None, :]
+    want = (w @ m, (wv @ v) / wv.sum(axis=1), (wv @ c) / wv.sum(axis=1))
+    for name, got, ref in zip(("rho_n", "v_n", "c_n"), out, want):
+        err = np.max(np.abs(got - ref)) / np.max(np.abs(ref))
+        assert err < 1e-12, f"{name} at the ions off by {err:.2e} (clustered={clustered})"
+    fits = [_ranges_fit(lo, hi, t0, min(t0 + _TARGET_CHUNK, zt.size), TARGET_WINDOW, ns)
+            for t0 in range(0, zt.size, _TARGET_CHUNK)]
+    # every chunk on the regular lattice; around the denser stretch some chunks but not all
+    assert (any(fits) and not all(fits)) if clustered else all(fits), fits
