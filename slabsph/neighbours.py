@@ -147,6 +147,58 @@ def support_reach(z, h, right_reach, left_reach):
             left_reach[j] = min(left_reach[j], from_right[ch])
 
 
+@njit(cache=True)
+def searched_ranges(zt, ht, zs, right_reach, left_reach, t0, t1, lo, hi):
+    """The ranges of :func:`pair_ranges` of the targets ``[t0, t1)``, from the sources'
+    reaches (:func:`support_reach`): four searches per target, galloping from the previous
+    target's results (full binary searches at ``t0`` and wherever ``z_t`` decreases or
+    jumps ahead by more than ``2 h_t``: unsorted targets, independent searches)."""
+    g_lo = 0
+    g_hi = 0
+    s_lo = 0
+    s_hi = 0
+    for t in range(t0, t1):
+        z = zt[t]
+        a = z - SUPPORT * ht[t]
+        b = z + SUPPORT * ht[t]
+        if t == t0 or not (0.0 <= z - zt[t - 1] <= SUPPORT * ht[t]):
+            g_lo = np.searchsorted(zs, a, side="right")
+            g_hi = np.searchsorted(zs, b, side="left")
+            s_lo = np.searchsorted(right_reach, z, side="right")
+            s_hi = np.searchsorted(left_reach, z, side="left")
+        else:
+            g_lo = search_from(zs, a, g_lo, True)
+            g_hi = search_from(zs, b, g_hi, False)
+            s_lo = search_from(right_reach, z, s_lo, True)
+            s_hi = search_from(left_reach, z, s_hi, False)
+        lo[t] = min(g_lo, s_lo)
+        hi[t] = max(g_hi, s_hi)
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def pair_window_covers(zt, ht, zs, right_reach, left_reach, start, t0, t1, width):
+    """Whether the sources ``s - width .. s + width - 1`` around each target's first source
+    at or right of it (``s = start[t]``) hold all its pairs ``|z_t - z_s| < 2 max(h_t,
+    h_s)``, for every target of ``[t0, t1)``: the sources ``s - width - 1`` and ``s + width``
+    exist, lie outside ``2 h_t``, and no source from there outwards reaches ``z_t`` (the
+    running reaches of :func:`support_reach`). Branch-free, not inlined (see
+    :func:`_window_covers`)."""
+    ns = zs.shape[0]
+    bad = 0
+    for t in range(t0, t1):
+        tu = np.uintp(t)
+        s = start[tu]
+        z = zt[tu]
+        radius = SUPPORT * ht[tu]
+        inside = s > width and s + width < ns
+        jl = np.uintp(max(s - width - 1, 0))
+        jr = np.uintp(min(s + width, ns - 1))
+        ok = (zs[jl] <= z - radius and right_reach[jl] <= z and zs[jr] >= z + radius
+              and left_reach[jr] >= z)
+        bad += 0 if (inside and ok) else 1
+    return bad == 0
+
+
 @njit(cache=True, parallel=True)
 def pair_ranges(zt, ht, zs, hs, lo, hi, right_reach, left_reach):
     """Ranges ``[lo_t, hi_t)`` of sorted sources with ``|z_t - z_s| < 2 max(h_t, h_s)``;
@@ -160,37 +212,14 @@ def pair_ranges(zt, ht, zs, hs, lo, hi, right_reach, left_reach):
     zero kernel weight and are skipped by the pair loops. Targets need not be sorted.
 
     The four searches return exactly what ``np.searchsorted`` would. Targets are handled
-    in chunks of ``_CHUNK`` in parallel; within a chunk each target's searches start from
-    the previous target's results (galloping, cheap when the targets are sorted), and are
-    full binary searches at a chunk's first target and wherever ``z_t`` decreases or jumps
-    ahead by more than ``2 h_t`` (unsorted targets: independent searches overlap better).
+    in chunks of ``_CHUNK`` in parallel (:func:`searched_ranges`).
     """
     nt = zt.shape[0]
     support_reach(zs, hs, right_reach, left_reach)
     n_chunks = (nt + _CHUNK - 1) // _CHUNK
     for c in prange(n_chunks):
         t0 = c * _CHUNK
-        t1 = min(t0 + _CHUNK, nt)
-        g_lo = 0
-        g_hi = 0
-        s_lo = 0
-        s_hi = 0
-        for t in range(t0, t1):
-            z = zt[t]
-            a = z - SUPPORT * ht[t]
-            b = z + SUPPORT * ht[t]
-            if t == t0 or not (0.0 <= z - zt[t - 1] <= SUPPORT * ht[t]):
-                g_lo = np.searchsorted(zs, a, side="right")
-                g_hi = np.searchsorted(zs, b, side="left")
-                s_lo = np.searchsorted(right_reach, z, side="right")
-                s_hi = np.searchsorted(left_reach, z, side="left")
-            else:
-                g_lo = search_from(zs, a, g_lo, True)
-                g_hi = search_from(zs, b, g_hi, False)
-                s_lo = search_from(right_reach, z, s_lo, True)
-                s_hi = search_from(left_reach, z, s_hi, False)
-            lo[t] = min(g_lo, s_lo)
-            hi[t] = max(g_hi, s_hi)
+        searched_ranges(zt, ht, zs, right_reach, left_reach, t0, min(t0 + _CHUNK, nt), lo, hi)
 
 
 @njit(cache=True, inline="always", fastmath=FASTMATH)

@@ -13,7 +13,7 @@ import numpy as np
 from numba import njit, prange
 
 from ..kernels import FASTMATH, NORM_1D, SUPPORT, m4_dshape_masked, m4_shape
-from ..neighbours import search_from
+from ..neighbours import pair_window_covers, search_from, searched_ranges, support_reach
 from .hydro import SWEEP_CHUNK, monaghan_pi_slope
 
 
@@ -46,29 +46,17 @@ def _w_sym_masked(r, hinv_1, hinv_2):
                             + (0.25 * a2 * a2 * a2 - b2 * b2 * b2) * hinv_2)
 
 
-#: Sources per target summed by the vectorised pass of :func:`neutrals_at_targets`: the
-#: ion-neutral ranges hold about 5 neutrals where the spacings are regular.
-TARGET_WINDOW = 6
+#: Sources on either side of an ion summed by the vectorised pass of
+#: :func:`neutrals_at_targets` (the supports hold about 2.4 neutral spacings).
+TARGET_WINDOW = 3
 #: Targets per parallel chunk of :func:`neutrals_at_targets`.
 _TARGET_CHUNK = 256
 
 
-@njit(cache=True)
-def _ranges_fit(lo, hi, t0, t1, window, n_sources):
-    """Whether every range ``[lo_t, hi_t)`` of ``[t0, t1)`` holds at most ``window`` sources
-    and ``lo_t + window`` sources exist (not inlined: see
-    :func:`slabsph.neighbours._window_covers`)."""
-    bad = 0
-    for t in range(t0, t1):
-        bad += 0 if (hi[t] - lo[t] <= window and lo[t] + window <= n_sources) else 1
-    return bad == 0
-
-
 @njit(cache=True, inline="always", fastmath=FASTMATH)
-def _neutral_sums(zt_, hinv_t, s, zs, hinv_s, m, vol, v, c, valid):
-    """Source ``s``'s terms of the sums of :func:`neutrals_at_targets`, zero unless ``valid``."""
+def _neutral_sums(zt_, hinv_t, s, zs, hinv_s, m, vol, v, c):
+    """Source ``s``'s terms of the sums of :func:`neutrals_at_targets` (masked kernel)."""
     w = _w_sym_masked(abs(zt_ - zs[s]), hinv_t, hinv_s[s])
-    w = w if valid else 0.0
     wv = vol[s] * w
     return m[s] * w, wv * v[s], wv * c[s], wv
 
@@ -81,21 +69,20 @@ def _store_neutral_state(t, rho_t, num_v, num_c, den, rho_out, v_out, c_out):
 
 
 @njit(cache=True, inline="always", fastmath=FASTMATH)
-def _neutral_window_pass(zt, ht, t0, t1, zs, hinv_s, m, vol, v, c, lo, hi, rho_out, v_out,
+def _neutral_window_pass(zt, ht, t0, t1, zs, hinv_s, m, vol, v, c, start, rho_out, v_out,
                          c_out):
-    """The sums of :func:`neutrals_at_targets` over the fixed window of
-    :data:`TARGET_WINDOW` sources from ``lo_t`` (masked beyond ``hi_t``); vectorises."""
+    """The sums of :func:`neutrals_at_targets` over the fixed window of the sources
+    ``s - 3 .. s + 2`` around each target's first source at or right of it
+    (``s = start[t]``; :data:`TARGET_WINDOW`); vectorises."""
     for t in range(t0, t1):
         tu = np.uintp(t)
         zt_ = zt[tu]
         hinv_t = 1.0 / ht[tu]
-        s0 = lo[tu]
-        end = hi[tu]
-        rho_t, num_v, num_c, den = _neutral_sums(zt_, hinv_t, np.uintp(s0), zs, hinv_s, m, vol,
-                                                 v, c, s0 < end)
-        for d in (1, 2, 3, 4, 5):       # unrolled: TARGET_WINDOW = 6 sources in all
-            r, nv, nc, dn = _neutral_sums(zt_, hinv_t, np.uintp(s0 + d), zs, hinv_s, m, vol,
-                                          v, c, s0 + d < end)
+        s0 = np.uintp(start[tu] - TARGET_WINDOW)
+        rho_t, num_v, num_c, den = _neutral_sums(zt_, hinv_t, s0, zs, hinv_s, m, vol, v, c)
+        for d in (1, 2, 3, 4, 5):       # unrolled: 2 TARGET_WINDOW = 6 sources in all
+            r, nv, nc, dn = _neutral_sums(zt_, hinv_t, s0 + np.uintp(d), zs, hinv_s, m, vol,
+                                          v, c)
             rho_t += r
             num_v += nv
             num_c += nc
@@ -106,7 +93,7 @@ def _neutral_window_pass(zt, ht, t0, t1, zs, hinv_s, m, vol, v, c, lo, hi, rho_o
 @njit(cache=True, fastmath=FASTMATH)
 def _neutral_range_sums(zt, ht, t0, t1, zs, hinv_s, m, vol, v, c, lo, hi, rho_out, v_out,
                         c_out):
-    """The sums of :func:`neutrals_at_targets` over each target's whole range (one call
+    """The sums of :func:`neutrals_at_targets` over each target's pair range (one call
     per chunk, as the walks of the neutral sweeps)."""
     for t in range(t0, t1):
         rho_t = 0.0
@@ -125,26 +112,32 @@ def _neutral_range_sums(zt, ht, t0, t1, zs, hinv_s, m, vol, v, c, lo, hi, rho_ou
 
 
 @njit(cache=True, parallel=True)
-def neutrals_at_targets(zt, ht, first, last, zs, hinv_s, m, vol, v, c, lo, hi, rho_out, v_out,
-                        c_out):
-    """The neutral state at the ions, one pass over the ion-neutral pairs:
-    ``rho_out = sum_s m_s W_ts`` (eq. 3's density at the ions) and the Shepard-normalised
-    interpolations ``sum_s V_s f_s W_ts / sum_s V_s W_ts`` of the velocity and sound speed
-    (:func:`shepard_interpolate`; ``V = m / rho``). ``hinv_s`` are the sources' ``1 / h``.
-    Targets without sources get NaN.
+def neutrals_at_targets(zt, ht, first, last, zs, hs, hinv_s, m, vol, v, c, start, right_reach,
+                        left_reach, lo, hi, rho_out, v_out, c_out):
+    """The neutral state at the ions, one pass over the ion-neutral pairs
+    ``|z_t - z_s| < 2 max(h_t, h_s)``: ``rho_out = sum_s m_s W_ts`` (eq. 3's density at the
+    ions) and the Shepard-normalised interpolations ``sum_s V_s f_s W_ts / sum_s V_s W_ts``
+    of the velocity and sound speed (:func:`shepard_interpolate`; ``V = m / rho``).
+    ``hinv_s`` are the sources' ``1 / h``. Targets without sources get NaN.
 
-    In chunks of targets whose ranges hold at most :data:`TARGET_WINDOW` sources the sums
-    run over that fixed window from each range's start, masked beyond its end, which
-    vectorises; other chunks sum each range as it is."""
+    ``start[t]`` is each target's first source at or right of it (as the number-density
+    solve of the targets among the sources leaves it). In chunks where a window of
+    :data:`TARGET_WINDOW` sources on either side holds every pair
+    (:func:`slabsph.neighbours.pair_window_covers`, with the sources' reaches, which go
+    into ``right_reach``, ``left_reach``) the sums run over that fixed window, which
+    vectorises; other chunks find their pair ranges (into ``lo``, ``hi``) and sum them.
+    """
+    support_reach(zs, hs, right_reach, left_reach)
     n_chunks = (last - first + _TARGET_CHUNK - 1) // _TARGET_CHUNK
-    ns = zs.shape[0]
     for ch in prange(n_chunks):
         t0 = first + ch * _TARGET_CHUNK
         t1 = min(t0 + _TARGET_CHUNK, last)
-        if _ranges_fit(lo, hi, t0, t1, TARGET_WINDOW, ns):
-            _neutral_window_pass(zt, ht, t0, t1, zs, hinv_s, m, vol, v, c, lo, hi, rho_out,
+        if pair_window_covers(zt, ht, zs, right_reach, left_reach, start, t0, t1,
+                              TARGET_WINDOW):
+            _neutral_window_pass(zt, ht, t0, t1, zs, hinv_s, m, vol, v, c, start, rho_out,
                                  v_out, c_out)
         else:
+            searched_ranges(zt, ht, zs, right_reach, left_reach, t0, t1, lo, hi)
             _neutral_range_sums(zt, ht, t0, t1, zs, hinv_s, m, vol, v, c, lo, hi, rho_out,
                                 v_out, c_out)
 

@@ -70,9 +70,11 @@ class TwoFluidParams:
                    split_drift=cfg.timestep.ad_integrator == "sts")
 
 
-def _solve_h(zt, zs, first, last, h, prm, what, work):
+def _solve_h(zt, zs, first, last, h, prm, what, work, start):
+    """The number-density h of targets among sources (``start`` takes each target's first
+    source at or right of it)."""
     n_out = work.get("solve_n", zt.shape[0])
-    it, start = work.many(("solve_it", "solve_start"), zt.shape[0], np.int64)
+    it = work.get("solve_it", zt.shape[0], np.int64)
     if number_density_h(zt, zs, first, last, h, prm.eta, prm.h_tol, prm.h_max_iter, n_out, it,
                         start):
         bad = first + int(np.argmin(it[first:last]))
@@ -143,12 +145,15 @@ class TwoFluid:
         real_i = slice(lay_i.first, lay_i.last)
 
         # -- smoothing lengths (fixed neighbour number) ------------------------------------
-        _solve_h(zi, zi, lay_i.first, lay_i.last, h_ii, prm, "ions among ions", work)
+        _solve_h(zi, zi, lay_i.first, lay_i.last, h_ii, prm, "ions among ions", work,
+                 work.get("start_ii", n_ext_i, np.int64))
         if not lay_i.is_identity:
             ions.h[:] = h_ii[real_i]
             lay_i.fill((ions.h,), (SCALAR,), (h_ii,))
-        _solve_h(ions.z, zn, 0, ni, ions.h_x, prm, "ions among neutrals", work)
-        _solve_h(neutrals.z, zi, 0, neutrals.n, neutrals.h_x, prm, "neutrals among ions", work)
+        start_in = work.get("start_in", ni, np.int64)     # also for the neutrals at the ions
+        _solve_h(ions.z, zn, 0, ni, ions.h_x, prm, "ions among neutrals", work, start_in)
+        _solve_h(neutrals.z, zi, 0, neutrals.n, neutrals.h_x, prm, "neutrals among ions", work,
+                 work.get("start_ni", neutrals.n, np.int64))
 
         # -- neutral quantities at the ions ------------------------------------------------
         hxn, m_n, rho_n, v_n, c_n = lay_n.extended(
@@ -157,9 +162,11 @@ class TwoFluid:
             work.many(("hxn", "m_n", "rho_n", "v_n", "c_n"), n_ext_n))
         vol_n, hinv_xn = work.many(("vol_n", "hinv_xn"), n_ext_n)
         ambipolar.volumes_and_inverse_h(m_n, rho_n, hxn, vol_n, hinv_xn)
-        lo, hi = _ranges(ions.z, ions.h_x, zn, hxn, work, "ion_neutral")
-        ambipolar.neutrals_at_targets(ions.z, ions.h_x, 0, ni, zn, hinv_xn, m_n, vol_n, v_n, c_n,
-                                      lo, hi, ions.rho_n, ions.v_n, ions.c)
+        ambipolar.neutrals_at_targets(ions.z, ions.h_x, 0, ni, zn, hxn, hinv_xn, m_n, vol_n, v_n,
+                                      c_n, start_in,
+                                      *work.many(("right_reach", "left_reach"), n_ext_n),
+                                      *work.many(("ion_neutral_lo", "ion_neutral_hi"), ni, np.int64),
+                                      ions.rho_n, ions.v_n, ions.c)
         self.law.density_into(ions.rho_n, ions.rho_i)
 
         # -- boundary bands and bared ions (free slab) --------------------------------------

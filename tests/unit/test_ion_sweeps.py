@@ -140,11 +140,10 @@ def test_neville_is_exact_for_polynomials_of_its_degree(npts):
 def test_neutrals_at_targets_against_all_pairs(clustered):
     """Density, velocity and sound speed of the neutrals at the ions against all-pairs sums
     of the symmetrised kernel: on jittered lattices of the same spacing the chunks take the
-    fixed-window pass (checked), and a 3x denser stretch sends its chunks through the
-    whole ranges."""
-    from slabsph.neighbours import pair_ranges
-    from slabsph.physics.ambipolar import (TARGET_WINDOW, _TARGET_CHUNK, _ranges_fit,
-                                           neutrals_at_targets)
+    fixed-window pass (checked), and a 3x denser stretch sends some chunks through the
+    searched pair ranges."""
+    from slabsph.neighbours import pair_window_covers, support_reach
+    from slabsph.physics.ambipolar import TARGET_WINDOW, _TARGET_CHUNK, neutrals_at_targets
     from tests.helpers.analytic import m4_w
 
     rng = np.random.default_rng(17 + clustered)
@@ -160,11 +159,12 @@ def test_neutrals_at_targets_against_all_pairs(clustered):
     rho = rng.uniform(0.9, 1.1, ns)
     v = np.sin(zs / 40.0)
     c = 1.0 + 0.2 * np.cos(zs / 25.0)
-    lo = np.empty(zt.size, np.int64)
-    hi = np.empty(zt.size, np.int64)
-    pair_ranges(zt, ht, zs, hs, lo, hi, np.empty(ns), np.empty(ns))
+    start = np.searchsorted(zs, zt, side="left")
+    reach = (np.empty(ns), np.empty(ns))
+    ranges = (np.empty(zt.size, np.int64), np.empty(zt.size, np.int64))
     out = [np.empty(zt.size) for _ in range(3)]
-    neutrals_at_targets(zt, ht, 0, zt.size, zs, 1.0 / hs, m, m / rho, v, c, lo, hi, *out)
+    neutrals_at_targets(zt, ht, 0, zt.size, zs, hs, 1.0 / hs, m, m / rho, v, c, start, *reach,
+                        *ranges, *out)
     r = np.abs(zt[:, None] - zs[None, :])
     w = 0.5 * (m4_w(r, ht[:, None]) + m4_w(r, hs[None, :]))
     wv = w * (m / rho)[None, :]
@@ -172,7 +172,10 @@ def test_neutrals_at_targets_against_all_pairs(clustered):
     for name, got, ref in zip(("rho_n", "v_n", "c_n"), out, want):
         err = np.max(np.abs(got - ref)) / np.max(np.abs(ref))
         assert err < 1e-12, f"{name} at the ions off by {err:.2e} (clustered={clustered})"
-    fits = [_ranges_fit(lo, hi, t0, min(t0 + _TARGET_CHUNK, zt.size), TARGET_WINDOW, ns)
+    right, left = np.empty(ns), np.empty(ns)
+    support_reach(zs, hs, right, left)
+    fits = [pair_window_covers(zt, ht, zs, right, left, start, t0,
+                               min(t0 + _TARGET_CHUNK, zt.size), TARGET_WINDOW)
             for t0 in range(0, zt.size, _TARGET_CHUNK)]
     # every chunk on the regular lattice; around the denser stretch some chunks but not all
     assert (any(fits) and not all(fits)) if clustered else all(fits), fits
