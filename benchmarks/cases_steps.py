@@ -2,6 +2,9 @@
 
 A sample is one call of :meth:`slabsph.Simulation.step` (both species' sorts, ghosts,
 densities, forces, the integrator and the next time step), timed after one warm-up step.
+The step cases keep one simulation per thread count and alternate their steps
+(:func:`benchmarks.common.time_interleaved`), so that the 2-thread speedup compares
+samples taken in the same minutes.
 """
 
 from __future__ import annotations
@@ -13,7 +16,7 @@ import time
 import numba
 
 from .common import (SEED_CONFIG, Settings, count_force_pairs, failed, jittered_lattice, log,
-                     record, skipped, summarise, time_samples, toml_string)
+                     record, skipped, summarise, time_interleaved, toml_string)
 
 MISSING_SEED = (f"{SEED_CONFIG.relative_to(SEED_CONFIG.parents[1])} does not exist yet "
                 "(the case runs once it does)")
@@ -56,31 +59,28 @@ def seed_overrides(n_total: int | None, threads: int, outdir: str, t_end: float 
     return out
 
 
-def _time_steps(sim, settings: Settings) -> list[float]:
-    return time_samples(sim.step, settings, warmup=1)
-
-
 def run_hydro_step(settings: Settings) -> list[dict]:
     out = []
     tmp = tempfile.mkdtemp(prefix="slabsph_bench_")
     try:
         for n in settings.sizes:
-            for threads in settings.threads:
-                try:
-                    sim = hydro_simulation(n, threads, tmp)
-                    samples = _time_steps(sim, settings)
-                    s = summarise(samples)
+            try:
+                sims = {threads: hydro_simulation(n, threads, tmp) for threads in settings.threads}
+                samples = time_interleaved({t: sim.step for t, sim in sims.items()}, settings)
+                for threads, sim in sims.items():
+                    s = summarise(samples[threads])
                     lay = sim.hydro.layout
                     zext = lay.extend_position(sim.neutrals.z)
                     pairs = count_force_pairs(zext, lay.extend(sim.neutrals.h), lay.first, lay.last)
                     rec = record("hydro_step", n, threads, s.pop("wall_s"), 1,
                                  variant="soundwave box, 1% jitter", force_pairs=pairs,
-                                 evaluations_per_step=1, steps_taken=sim.clock.step, **s)
+                                 evaluations_per_step=1, steps_taken=sim.clock.step,
+                                 timing="interleaved with the other thread counts", **s)
                     out.append(rec)
                     log(_line(rec))
-                    del sim
-                except Exception as exc:  # noqa: BLE001
-                    out.append(failed("hydro_step", exc, n=n, threads=threads))
+                del sims
+            except Exception as exc:  # noqa: BLE001
+                out.append(failed("hydro_step", exc, n=n))
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
         numba.set_num_threads(max(settings.threads))
@@ -96,25 +96,29 @@ def run_twofluid_step(settings: Settings) -> list[dict]:
     tmp = tempfile.mkdtemp(prefix="slabsph_bench_")
     try:
         for n in settings.twofluid_sizes:
-            for threads in settings.threads:
-                try:
-                    # one step of the physics: the drift inside the step (with "sts" a step
-                    # holds a variable number of drift stages; seed_run measures that)
-                    cfg = slabsph.load_config(SEED_CONFIG, seed_overrides(n, threads, tmp, t_end=0.01,
-                                                                          ad_integrator="explicit"))
-                    sim = slabsph.Simulation(cfg)
+            try:
+                # one step of the physics: the drift inside the step (with "sts" a step
+                # holds a variable number of drift stages; seed_run measures that)
+                sims = {}
+                for threads in settings.threads:
+                    cfg = slabsph.load_config(SEED_CONFIG, seed_overrides(
+                        n, threads, f"{tmp}/{threads}", t_end=0.01, ad_integrator="explicit"))
+                    sims[threads] = slabsph.Simulation(cfg)
+                samples = time_interleaved({t: sim.step for t, sim in sims.items()}, settings)
+                for threads, sim in sims.items():
                     n_all = sim.neutrals.n + (sim.ions.n if sim.ions is not None else 0)
-                    samples = _time_steps(sim, settings)
-                    s = summarise(samples)
+                    s = summarise(samples[threads])
                     rec = record("twofluid_step", n_all, threads, s.pop("wall_s"), 1,
-                                 variant="seed_paper.toml, explicit AD", ad_integrator="explicit", n_neutral=sim.neutrals.n,
+                                 variant="seed_paper.toml, explicit AD", ad_integrator="explicit",
+                                 n_neutral=sim.neutrals.n,
                                  n_ion=sim.ions.n if sim.ions is not None else 0,
-                                 steps_taken=sim.clock.step, **s)
+                                 steps_taken=sim.clock.step,
+                                 timing="interleaved with the other thread counts", **s)
                     out.append(rec)
                     log(_line(rec))
-                    del sim
-                except Exception as exc:  # noqa: BLE001
-                    out.append(failed("twofluid_step", exc, n=n, threads=threads))
+                del sims
+            except Exception as exc:  # noqa: BLE001
+                out.append(failed("twofluid_step", exc, n=n))
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
         numba.set_num_threads(max(settings.threads))

@@ -10,6 +10,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
 
+import numba
 import numpy as np
 
 REPO = Path(__file__).resolve().parents[1]
@@ -71,6 +72,42 @@ def time_samples(fn: Callable[[], object], settings: Settings, setup: Callable[[
         dt = time.perf_counter() - t0
         samples.append(dt)
         total += dt
+    return samples
+
+
+#: Wall time of one block of calls of :func:`time_interleaved` (seconds).
+INTERLEAVE_BLOCK_S = 0.15
+
+
+def time_interleaved(fns: dict, settings: Settings, warmup: int = 1) -> dict:
+    """:func:`time_samples` of several thread counts at once, ``fns[threads]`` a call to
+    time with that many Numba threads. Blocks of calls (about :data:`INTERLEAVE_BLOCK_S`
+    each, after one untimed call that wakes the threads) alternate between the thread
+    counts until each has its ``settings.min_time`` and ``settings.min_repeats``. On a
+    shared machine whose speed drifts from minute to minute both series then see the same
+    phases, so that their ratio, the speedup, is not biased by the drift."""
+    for threads, fn in fns.items():
+        numba.set_num_threads(threads)
+        for _ in range(warmup):
+            fn()
+    samples = {threads: [] for threads in fns}
+    totals = dict.fromkeys(fns, 0.0)
+
+    def pending():
+        return [t for t in fns if totals[t] < settings.min_time or len(samples[t]) < settings.min_repeats]
+
+    while pending():
+        for threads, fn in fns.items():
+            numba.set_num_threads(threads)
+            fn()
+            block = 0.0
+            while block < INTERLEAVE_BLOCK_S:
+                t0 = time.perf_counter()
+                fn()
+                dt = time.perf_counter() - t0
+                samples[threads].append(dt)
+                block += dt
+            totals[threads] += block
     return samples
 
 
