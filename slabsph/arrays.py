@@ -53,14 +53,21 @@ class WorkBuffers:
 
     def __init__(self):
         self._buffers: dict[str, np.ndarray] = {}
+        self._views: dict[str, np.ndarray] = {}
 
     def get(self, name: str, n: int, dtype=np.float64) -> np.ndarray:
         """The first ``n`` elements of buffer ``name`` (contents undefined)."""
+        # a step asks for some 60 buffers: the last view of each is kept, as slicing and
+        # comparing dtypes cost more than the rest of the lookup
+        view = self._views.get(name)
+        if view is not None and view.shape[0] == n and view.dtype.type is dtype:
+            return view
         buf = self._buffers.get(name)
         if buf is None or buf.shape[0] < n or buf.dtype != dtype:
             buf = self._buffers[name] = empty(int(1.25 * n) + 16, dtype=dtype)
-        return buf[:n]
+        view = self._views[name] = buf[:n]
+        return view
 
     def many(self, names, n: int, dtype=np.float64) -> tuple[np.ndarray, ...]:
         """:meth:`get` of several buffers of the same length."""
-        return tuple(self.get(name, n, dtype) for name in names)
+        return tuple([self.get(name, n, dtype) for name in names])
