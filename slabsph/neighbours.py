@@ -181,8 +181,10 @@ def pair_window_covers(zt, ht, zs, right_reach, left_reach, start, t0, t1, width
     at or right of it (``s = start[t]``) hold all its pairs ``|z_t - z_s| < 2 max(h_t,
     h_s)``, for every target of ``[t0, t1)``: the sources ``s - width - 1`` and ``s + width``
     exist, lie outside ``2 h_t``, and no source from there outwards reaches ``z_t`` (the
-    running reaches of :func:`support_reach`). Branch-free, not inlined (see
-    :func:`_window_covers`)."""
+    running reaches of :func:`support_reach`; with ``zs`` itself in their place only the
+    targets' supports count, the gather sums of :func:`number_density_h`). Branch-free, so
+    the check vectorises; not inlined: inlined into a kernel, it stops LLVM from vectorising
+    the pass that follows it."""
     ns = zs.shape[0]
     bad = 0
     for t in range(t0, t1):
@@ -274,12 +276,6 @@ def _halley_number_h(ht, hinv, eta, s_w, s_h, s_hh):
     return min(max(hnew, 0.5 * ht), 2.0 * ht)
 
 
-#: Sources on either side of a target summed by the vectorised pass of
-#: :func:`number_density_h` (compiled for 3 and 4: with eta = 1.2 the support holds 2.4
-#: source spacings, so 3 on each side where the spacing is regular).
-NUMBER_WIDTHS = (3, 4)
-
-
 @njit(cache=True, inline="always", fastmath=FASTMATH)
 def _number_moments_at(zt_, zs, s, d, hinv):
     """Masked moments ``w, q w', q^2 w''`` (:func:`slabsph.kernels.m4_h_moments_masked`) of
@@ -304,27 +300,6 @@ def _number_window_sums(zt_, zs, s, hinv, width):
             a1 += b1
             a2 += b2
     return a0, a0 + a1, 2.0 * a0 + 4.0 * a1 + a2
-
-
-@njit(cache=True, fastmath=FASTMATH)
-def _window_covers(zt, zs, h, start, t0, t1, width):
-    """Whether the window of :func:`_number_window_sums` holds every source within ``2 h_t``
-    of every target of ``[t0, t1)``: the sources ``s - width - 1`` and ``s + width`` exist and
-    lie outside the support (the sources are sorted). Branch-free, so the check vectorises.
-    (Not inlined: inlined into :func:`number_density_h`, it stops LLVM from vectorising the
-    pass that follows it.)"""
-    ns = zs.shape[0]
-    bad = 0
-    for t in range(t0, t1):
-        tu = np.uintp(t)           # unsigned indices: no wrap-around test, so it vectorises
-        s = start[tu]
-        radius = SUPPORT * h[tu]
-        inside = s > width and s + width < ns
-        jl = np.uintp(max(s - width - 1, 0))
-        jr = np.uintp(min(s + width, ns - 1))
-        outside = zt[tu] - zs[jl] >= radius and zs[jr] - zt[tu] >= radius
-        bad += 0 if (inside and outside) else 1
-    return bad == 0
 
 
 @njit(cache=True, inline="always", fastmath=FASTMATH)
@@ -397,7 +372,8 @@ def number_density_h(zt, zs, first, last, h, eta, tol, max_iter, n_out, n_iter, 
     Targets run in fixed chunks. Each target's first source at or right of it goes into
     ``start`` (a search that gallops from the previous target's). Where a window of 3 (or
     4) sources on either side holds every source of every target of the chunk
-    (:func:`_window_covers`), the first iteration is a vectorised pass over that window
+    (:func:`pair_window_covers`; with eta = 1.2 a support holds 2.4 source spacings, so 3
+    where the spacing is regular; each width compiled costs seconds), the first iteration is a vectorised pass over that window
     (:func:`_number_pass`); targets left pending, and those of other chunks, walk
     (:func:`_number_walk`). ``n_iter[t]`` counts the iterations, -1 where the solve failed;
     returns the number of failed solves.
@@ -417,9 +393,9 @@ def number_density_h(zt, zs, first, last, h, eta, tol, max_iter, n_out, n_iter, 
             s = search_from(zs, zt[t], s, False)
             start[t] = s
         passes = 1
-        if _window_covers(zt, zs, h, start, t0, t1, 3):
+        if pair_window_covers(zt, h, zs, zs, zs, start, t0, t1, 3):
             _number_pass(zt, zs, h, start, t0, t1, eta, accept, 3, n_out, n_iter)
-        elif _window_covers(zt, zs, h, start, t0, t1, 4):
+        elif pair_window_covers(zt, h, zs, zs, zs, start, t0, t1, 4):
             _number_pass(zt, zs, h, start, t0, t1, eta, accept, 4, n_out, n_iter)
         else:
             passes = 0
