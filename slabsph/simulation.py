@@ -429,6 +429,7 @@ class Simulation:
         try:
             if ev is not None and not resume:
                 ev.write(self.diagnostics())
+                ev.flush()   # on disk before the first snapshot: a resume from it needs it
             while True:
                 while next_out < len(times) and self.clock.t >= times[next_out] * (1 - _TIME_EPS) - _TIME_EPS:
                     if write:

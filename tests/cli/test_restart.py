@@ -193,3 +193,29 @@ def test_two_fluid_seed_restart_is_bitwise(tmp_path):
         for c in fa["UnstableFraction"]:
             assert np.array_equal(fa["UnstableFraction"][c][...], fb["UnstableFraction"][c][...],
                                   equal_nan=True), c
+
+
+def test_every_snapshot_finds_its_time_series_row_on_disk(tmp_path, monkeypatch):
+    """A kill right after a snapshot is written must not lose the .ev row of that state: a
+    resume from the snapshot keeps the rows up to its step and writes only the later ones.
+    Checked at each snapshot write, the t = 0 one included."""
+    import slabsph
+    from slabsph import output
+
+    sim = slabsph.Simulation(slabsph.load_config(SOD, ["particles.n_neutral=200",
+                                                       "output.times=[0.0, 0.01, 0.02]",
+                                                       "run.t_end=0.02"]))
+    write = sim._write_snapshot
+    seen = []
+
+    def checked(outdir, index):
+        rows = output.read_ev(outdir / "timeseries.ev")
+        seen.append((sim.clock.step, list(rows["step"])))
+        assert rows["step"].size and rows["step"][-1] == sim.clock.step, (
+            f"snapshot {index} at step {sim.clock.step}, but the .ev file on disk ends at "
+            f"step {rows['step'][-1] if rows['step'].size else 'none'}")
+        return write(outdir, index)
+
+    monkeypatch.setattr(sim, "_write_snapshot", checked)
+    sim.run(tmp_path)
+    assert len(seen) == 3, seen
