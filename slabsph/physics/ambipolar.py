@@ -176,13 +176,23 @@ def gather_sum(z, h, first, last, w, lo, hi, out):
 
 
 @njit(cache=True, inline="always")
-def _range_width(lo, hi, i0, i1):
-    """Largest index offset of the pair ranges ``[lo, hi)`` of the particles ``[i0, i1)``,
-    at least 2: the width of a fixed-offset pass that sees every pair."""
-    width = 2
+def _offset_run(lo, hi, i0, i1, n):
+    """``(v0, v1)``: the particles of the chunk ``[i0, i1)`` that a pass over the fixed
+    offsets ``-+1, 2`` sums exactly: a run with every pair range ``[lo, hi)`` within two
+    places, and two places clear of the array's ends. It is the whole chunk, or, where some
+    particles reach farther (at a surface, where the spacing grows), the longer of the runs
+    before the first and after the last of them; the others sum their ranges."""
+    first_wide = i1
+    last_wide = i0 - 1
     for a in range(i0, i1):
-        width = max(width, a - lo[a], hi[a] - 1 - a)
-    return width
+        if a - lo[a] > 2 or hi[a] - 1 - a > 2:
+            first_wide = min(first_wide, a)
+            last_wide = a
+    v0, v1 = i0, first_wide
+    if i1 - last_wide - 1 > first_wide - i0:
+        v0, v1 = last_wide + 1, i1
+    v0 = max(v0, 2)
+    return v0, max(v0, min(v1, n - 2))
 
 
 @njit(cache=True, inline="always", fastmath=FASTMATH)
@@ -234,25 +244,19 @@ def _drift_offset(au, d, z, h, hinv, vol, m, rho_i, B, v, c, form, alpha_s, beta
 
 
 @njit(cache=True, inline="always", fastmath=FASTMATH)
-def _drift_offsets(z, h, hinv, vol, m, rho_i, B, v, c, lo, hi, width, form, alpha_s, beta_s, eps,
+def _drift_offsets(z, h, hinv, vol, m, rho_i, B, v, c, lo, hi, form, alpha_s, beta_s, eps,
                    correct, with_mag, with_visc, out_mag, out_visc, out_diag):
-    """:func:`drift_kernel` for the ions ``[lo, hi)`` from the fixed neighbours ``a -+ 1 ..
-    width``; with a constant ``width`` the loop over the ions vectorises (see
-    :func:`slabsph.physics.hydro.force_kernel`)."""
+    """:func:`drift_kernel` for the ions ``[lo, hi)`` from the fixed neighbours ``a -+ 1, 2``;
+    the loop over the ions vectorises (the offsets written out, see
+    :func:`slabsph.physics.hydro._offset_moments`)."""
     for a in range(lo, hi):
         au = np.uintp(a)
         mag, visc, diag, moment = _drift_offset(au, 1, z, h, hinv, vol, m, rho_i, B, v, c, form,
                                                 alpha_s, beta_s, eps, with_visc)
-        for d in (2, 3):             # unrolled, the offsets beyond the constant width dead
-            if d <= width:
-                dm, dv_, dd, dmo = _drift_offset(au, d, z, h, hinv, vol, m, rho_i, B, v, c, form,
-                                                 alpha_s, beta_s, eps, with_visc)
-                mag += dm
-                visc += dv_
-                diag += dd
-                moment += dmo
-        _drift_store(au, mag, visc, diag, moment, rho_i, form, correct, with_mag, out_mag,
-                     out_visc, out_diag)
+        dm, dv_, dd, dmo = _drift_offset(au, 2, z, h, hinv, vol, m, rho_i, B, v, c, form,
+                                         alpha_s, beta_s, eps, with_visc)
+        _drift_store(au, mag + dm, visc + dv_, diag + dd, moment + dmo, rho_i, form, correct,
+                     with_mag, out_mag, out_visc, out_diag)
 
 
 @njit(cache=True, parallel=True)
@@ -277,9 +281,9 @@ def drift_kernel(z, h, hinv, vol, m, rho_i, B, v, c, lo, hi, first, last, form, 
     Compiled without fast-math flags, like :func:`slabsph.physics.hydro.force_kernel` (a
     bitwise restart needs the same result from compiled and cached code).
     The ions run in fixed chunks. For the two passes of the default form (magnetic only,
-    viscous only), a chunk whose ranges ``[lo, hi)`` reach at most two places sums those
-    fixed offsets in a vectorised pass (pairs outside both supports add zero); the other
-    chunks and forms sum their ranges.
+    viscous only), the ions of a chunk whose ranges ``[lo, hi)`` reach at most two places
+    (:func:`_offset_run`) sum those fixed offsets in a vectorised pass (pairs outside both
+    supports add zero); the other ions and forms sum their ranges.
     """
     with_visc = alpha_s > 0.0 or beta_s > 0.0
     n = z.shape[0]
@@ -287,18 +291,17 @@ def drift_kernel(z, h, hinv, vol, m, rho_i, B, v, c, lo, hi, first, last, form, 
     for ch in prange(n_chunks):
         i0 = first + ch * SWEEP_CHUNK
         i1 = min(i0 + SWEEP_CHUNK, last)
-        width = _range_width(lo, hi, i0, i1)
         # vectorised for the default form's two passes at width 2 (each variant compiled
-        # costs a few seconds); other forms and wider chunks sum their ranges
+        # costs a few seconds); other forms and the particles reaching farther sum their
+        # ranges
         lo_v = hi_v = i0
-        if width == 2 and form == 10 and with_mag != with_visc:
-            lo_v = max(i0, width)
-            hi_v = max(lo_v, min(i1, n - width))
+        if form == 10 and with_mag != with_visc:
+            lo_v, hi_v = _offset_run(lo, hi, i0, i1, n)
             if with_mag:
-                _drift_offsets(z, h, hinv, vol, m, rho_i, B, v, c, lo_v, hi_v, 2, 10, alpha_s,
+                _drift_offsets(z, h, hinv, vol, m, rho_i, B, v, c, lo_v, hi_v, 10, alpha_s,
                                beta_s, eps, correct, True, False, out_mag, out_visc, out_diag)
             else:
-                _drift_offsets(z, h, hinv, vol, m, rho_i, B, v, c, lo_v, hi_v, 2, 10, alpha_s,
+                _drift_offsets(z, h, hinv, vol, m, rho_i, B, v, c, lo_v, hi_v, 10, alpha_s,
                                beta_s, eps, correct, False, True, out_mag, out_visc, out_diag)
         for a in range(i0, i1):
             if lo_v <= a < hi_v:
@@ -345,18 +348,16 @@ def _induction_offsets(z, hinv, vol, B, v, lo, hi, correct, out):
 def induction_kernel(z, hinv, vol, B, v, lo, hi, first, last, correct, out):
     """Eq. (14): ``dB_a/dt = sum_b (m_b / rho_i,b) B_a v_ab dW_ab/dz_a`` (ideal, following the
     ions; ``vol = m / rho_i``, ``hinv = 1 / h``), optionally normalised by the gradient's
-    discrete first moment as in :func:`drift_kernel`. Chunks whose ranges reach at most two
-    places sum those offsets in a vectorised pass, the others their ranges."""
+    discrete first moment as in :func:`drift_kernel`. The ions of a chunk whose ranges reach
+    at most two places (:func:`_offset_run`) sum those offsets in a vectorised pass, the
+    others their ranges."""
     n = z.shape[0]
     n_chunks = (last - first + SWEEP_CHUNK - 1) // SWEEP_CHUNK
     for ch in prange(n_chunks):
         i0 = first + ch * SWEEP_CHUNK
         i1 = min(i0 + SWEEP_CHUNK, last)
-        lo_v = hi_v = i0
-        if _range_width(lo, hi, i0, i1) <= 2:
-            lo_v = max(i0, 2)
-            hi_v = max(lo_v, min(i1, n - 2))
-            _induction_offsets(z, hinv, vol, B, v, lo_v, hi_v, correct, out)
+        lo_v, hi_v = _offset_run(lo, hi, i0, i1, n)
+        _induction_offsets(z, hinv, vol, B, v, lo_v, hi_v, correct, out)
         for a in range(i0, i1):
             if lo_v <= a < hi_v:
                 continue
