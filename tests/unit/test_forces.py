@@ -97,7 +97,8 @@ def fields():
 def test_both_paths_are_exercised(fields):
     z, h = fields[0], fields[3]
     widths = _chunk_widths(z, h, *_reaches(z, h), GHOSTS, z.shape[0] - GHOSTS)
-    assert 0 in widths and any(w > 0 for w in widths), f"chunk offset widths {widths}"
+    # walks, and the vectorised pass at width 3 (where the spacing varies)
+    assert {0, 3} <= set(widths), f"chunk offset widths {widths}"
 
 
 def test_sweep_matches_all_pairs(fields):
