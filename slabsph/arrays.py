@@ -15,6 +15,7 @@ from __future__ import annotations
 import itertools
 
 import numpy as np
+from numba import njit
 
 _PAGE = 4096
 _LINE = 64
@@ -71,3 +72,27 @@ class WorkBuffers:
     def many(self, names, n: int, dtype=np.float64) -> tuple[np.ndarray, ...]:
         """:meth:`get` of several buffers of the same length."""
         return tuple([self.get(name, n, dtype) for name in names])
+
+
+@njit(cache=True)
+def is_sorted(z) -> bool:
+    """Whether ``z`` is in non-decreasing order (a serial pass that stops at the first
+    descent; NumPy's ``any(z[1:] < z[:-1])`` allocates and costs some 8 us at N = 5000)."""
+    for i in range(1, z.shape[0]):
+        if z[i] < z[i - 1]:
+            return False
+    return True
+
+
+@njit(cache=True)
+def largest(arrays) -> float:
+    """The largest element of a tuple of arrays (``-inf`` if all are empty, NaN if any
+    element is NaN, as ``np.max``): one call where ``max(np.max(a), np.max(b), ...)``
+    pays NumPy's reduction overhead per array."""
+    best = -np.inf
+    for a in arrays:
+        for x in a:
+            if np.isnan(x):
+                return np.nan
+            best = max(best, x)
+    return best

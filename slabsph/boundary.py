@@ -276,23 +276,17 @@ def band_size(z, h, band, upper):
     return size
 
 
-def boundary_bands(z, h, band: float, n_fit: int):
-    """Index ranges of the two surface bands of a free slab and their fit particles.
-
-    Returns ``((lower_band, lower_fit), (upper_band, upper_fit))`` as index arrays into the
-    z-sorted particles: the band (see :func:`band_size`) and the next ``n_fit`` particles
-    inwards, whose rates are complete SPH sums.
-    """
+def band_sizes(z, h, band: float, n_fit: int) -> tuple[int, int]:
+    """``(n_lo, n_hi)``: the particles of the lower and the upper surface band of a free
+    slab (:func:`band_size`), counted from each surface of the z-sorted particles, checked
+    to leave ``n_fit`` fit particles inside each, whose rates are complete SPH sums."""
     n = z.shape[0]
     n_lo = band_size(z, h, band, False)
     n_hi = band_size(z, h, band, True)
     if n_lo + n_hi + 2 * n_fit > n:
         raise ValueError(f"too few particles ({n}) for boundary bands of {n_lo} + {n_hi} particles "
                          f"and {n_fit} fit particles on each side")
-    lower_band = np.arange(n_lo)
-    upper_band = np.arange(n - n_hi, n)
-    return ((lower_band, np.arange(n_lo, n_lo + n_fit)),
-            (upper_band, np.arange(n - n_hi - n_fit, n - n_hi)))
+    return n_lo, n_hi
 
 
 @njit(cache=True)
@@ -358,3 +352,20 @@ def extrapolate_linear(x, values, band_idx, fit_idx):
     for b in band_idx:
         line = vc + slope * (x[b] - xc)
         values[b] = min(max(line, v_near - spread), v_near + spread)
+
+
+@njit(cache=True)
+def extrapolate_bands(m, n_lo, n_hi, n_fit, sigma, rates):
+    """The paper's boundary particles on both surfaces of a z-sorted slab: each array of the
+    tuple ``rates`` has its first ``n_lo`` and last ``n_hi`` entries replaced by
+    :func:`extrapolate_linear` over the next ``n_fit`` particles inwards, in the column-mass
+    coordinate (:func:`surface_column_mass`, into the work array ``sigma``)."""
+    n = m.shape[0]
+    surface_column_mass(m, n_lo + n_fit, n_hi + n_fit, sigma)
+    lower_band = np.arange(n_lo)
+    lower_fit = np.arange(n_lo, n_lo + n_fit)
+    upper_band = np.arange(n - n_hi, n)
+    upper_fit = np.arange(n - n_hi - n_fit, n - n_hi)
+    for rate in rates:
+        extrapolate_linear(sigma, rate, lower_band, lower_fit)
+        extrapolate_linear(sigma, rate, upper_band, upper_fit)

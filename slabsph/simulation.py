@@ -20,7 +20,7 @@ from typing import Callable
 import numba
 import numpy as np
 
-from . import output, sts, units
+from . import arrays, output, sts, units
 from .boundary import Boundary
 from .config import Config, load_config
 from .errors import SimulationError
@@ -249,7 +249,7 @@ class Simulation:
         cycles, stages = sts.plan(0.5 * dt / dt_explicit, self.cfg.timestep.sts_max_stages)
         # the neutrals are sorted (and wrapped) by their last evaluation; the layer is the one
         # NeutralHydro.density starts from, wide enough for every neighbour of the ions
-        width = 1.25 * SUPPORT * float(max(np.max(ps.h), np.max(ps.h_x)))
+        width = 1.25 * SUPPORT * arrays.largest((ps.h, ps.h_x))
         layout = self.boundary.ghosts(ps.z, width)
         self._super_step(ps, layout, 0.5 * dt, cycles, stages)
         self.twofluid.ion_drift(ps, ions, layout,

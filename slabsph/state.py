@@ -73,7 +73,7 @@ class ParticleSet:
 
     def sort_by_position(self) -> None:
         """Sort by z; nearly sorted input costs O(N) with the stable (Timsort) sort."""
-        if np.any(self.z[1:] < self.z[:-1]):
+        if not arrays.is_sorted(self.z):
             self.permute(np.argsort(self.z, kind="stable"))
 
     def copy(self) -> "ParticleSet":

@@ -25,8 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .. import arrays
-from ..boundary import (POSITION, SCALAR, VECTOR, boundary_bands, extrapolate_linear,
-                        surface_column_mass)
+from ..boundary import POSITION, SCALAR, VECTOR, band_sizes, extrapolate_bands
 from ..errors import SmoothingLengthError
 from ..kernels import SUPPORT
 from ..neighbours import support_reach
@@ -114,7 +113,7 @@ class NeutralHydro:
     def density(self, ps) -> None:
         """Summation density and h of every particle, plus grad-h factor and div v."""
         ps.sort_by_position()
-        width = 1.25 * SUPPORT * float(max(np.max(ps.h), np.max(ps.h_x)))
+        width = 1.25 * SUPPORT * arrays.largest((ps.h, ps.h_x))
         prm = self.params
         for _attempt in range(8):
             if self.boundary.has_ghosts and width >= self.boundary.length:
@@ -129,7 +128,7 @@ class NeutralHydro:
             failed = hydro.density_h_kernel(z, m, v, lay.first, lay.last, prm.eta, prm.h_tol,
                                             prm.h_max_iter, ps.h, ps.rho, ps.omega, ps.divv,
                                             ps.h_iter)
-            h_max = float(np.max(ps.h))
+            h_max = arrays.largest((ps.h,))
             if SUPPORT * h_max < width:
                 break
             width = 1.25 * SUPPORT * h_max
@@ -179,14 +178,9 @@ class NeutralHydro:
         acceleration of a hydrostatic slab, ``-g = 2 pi G (2 sigma - M)``, is exactly linear
         whatever the density profile, so the extrapolation keeps an equilibrium intact.
         """
-        bands = boundary_bands(ps.z, ps.h, self.boundary.band, self.boundary.fit_particles)
-        (lower_band, lower_fit), (upper_band, upper_fit) = bands
-        sigma = self._work.get("sigma", ps.n)
-        surface_column_mass(ps.m, lower_band.size + lower_fit.size,
-                            upper_band.size + upper_fit.size, sigma)
-        for band, fit in bands:
-            for rate in (ps.acc, ps.dudt, ps.v_d, ps.heat_ad):
-                extrapolate_linear(sigma, rate, band, fit)
+        n_lo, n_hi = band_sizes(ps.z, ps.h, self.boundary.band, self.boundary.fit_particles)
+        extrapolate_bands(ps.m, n_lo, n_hi, self.boundary.fit_particles,
+                          self._work.get("sigma", ps.n), (ps.acc, ps.dudt, ps.v_d, ps.heat_ad))
 
     # -- viscosity switch ------------------------------------------------------------
     def update_alpha(self, ps, dt: float, have_history: bool) -> None:

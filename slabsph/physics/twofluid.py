@@ -31,6 +31,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from .. import arrays
 from ..boundary import (POSITION, SCALAR, VECTOR, band_size, extrapolate_linear,
@@ -137,7 +138,7 @@ class TwoFluid:
         lay_n = neutral_layout
         n_ext_n = lay_n.n_ext
         (zn,) = lay_n.extended((neutrals.z,), (POSITION,), (work.get("zn", n_ext_n),))
-        width = 1.25 * SUPPORT * float(max(np.max(ions.h), np.max(ions.h_x), np.max(neutrals.h_x)))
+        width = 1.25 * SUPPORT * arrays.largest((ions.h, ions.h_x, neutrals.h_x))
         lay_i = bnd.ghosts(ions.z, width) if bnd.has_ghosts else bnd.ghosts(ions.z, 0.0)
         n_ext_i = lay_i.n_ext
         # (h_ii is ions.h itself when the ions have no ghosts: the ion-ion solve then writes it)
@@ -174,11 +175,7 @@ class TwoFluid:
         n_lo = n_hi = 0
         if not bnd.has_ghosts:
             # bared ions (beyond the last neutral) join the boundary region (paper, sec. II)
-            n_lo = int(np.searchsorted(ions.z, neutrals.z[0], side="left"))
-            n_hi = ni - int(np.searchsorted(ions.z, neutrals.z[-1], side="right"))
-            ions.bared[:] = 0
-            ions.bared[:n_lo] = 1
-            ions.bared[ni - n_hi:] = 1
+            n_lo, n_hi = mark_bared(ions.z, neutrals.z, ions.bared)
         if bnd.kind == "extrapolate":
             n_lo = max(n_lo, band_size(ions.z, ions.h, bnd.band, False))
             n_hi = max(n_hi, band_size(ions.z, ions.h, bnd.band, True))
@@ -227,7 +224,11 @@ class TwoFluid:
             ambipolar.implicit_viscous_drift(mag[real_i], visc[real_i], diag[real_i], drag,
                                              ions.v_d)
         if n_lo + n_hi > 0:
-            self._extrapolate_ion_bands(ions, neutrals, n_lo, n_hi, work)
+            if ni - n_lo - n_hi < 4:
+                raise ValueError("too few interior ions for the boundary extrapolation")
+            extrapolate_ion_bands(neutrals.z, neutrals.m, ions.z, n_lo, n_hi,
+                                  work.get("sigma_n", neutrals.n), work.get("sigma_i", ni),
+                                  ions.v_d)
         np.add(ions.v_n, ions.v_d, out=ions.v)
         if induction is not None:
             v_ind = {"ion": ions.v, "neutral": ions.v_n, "drift": ions.v_d}[induction]
@@ -263,27 +264,37 @@ class TwoFluid:
         ambipolar.drag_and_heating(prm.gamma_ad, neutrals.rho_i, neutrals.v_d, neutrals.a_drag,
                                    neutrals.heat_ad)
 
-    @staticmethod
-    def _extrapolate_ion_bands(ions, neutrals, n_lo, n_hi, work):
-        """Replace the drift of the first ``n_lo`` and last ``n_hi`` ions by a limited linear
-        fit over the next inner ions (:func:`slabsph.boundary.extrapolate_linear`), in the
-        neutrals' column-mass coordinate interpolated to the ions. Only the neutrals around
-        these ions are summed (:func:`slabsph.boundary.surface_column_mass`)."""
-        ni, nn = ions.n, neutrals.n
-        n_inner = ni - n_lo - n_hi
-        if n_inner < 4:
-            raise ValueError("too few interior ions for the boundary extrapolation")
-        k = min(8, n_inner // 2)
-        z_n, z_i = neutrals.z, ions.z
-        # neutrals up to one beyond the deepest fit ion on either side
-        p_lo = min(nn, int(np.searchsorted(z_n, z_i[n_lo + k - 1], side="right")) + 1)
-        p_hi = max(0, int(np.searchsorted(z_n, z_i[ni - n_hi - k], side="left")) - 1)
-        sigma_n = work.get("sigma_n", nn)
-        surface_column_mass(neutrals.m, p_lo, nn - p_hi, sigma_n)
-        sigma = work.get("sigma_i", ni)
-        lower = np.arange(n_lo + k)
-        upper = np.arange(ni - n_hi - k, ni)
-        sigma[lower] = np.interp(z_i[lower], z_n[:p_lo], sigma_n[:p_lo])
-        sigma[upper] = np.interp(z_i[upper], z_n[p_hi:], sigma_n[p_hi:])
-        extrapolate_linear(sigma, ions.v_d, lower[:n_lo], lower[n_lo:])
-        extrapolate_linear(sigma, ions.v_d, upper[k:], upper[:k])
+
+@njit(cache=True)
+def mark_bared(z_i, z_n, bared):
+    """``(n_lo, n_hi)``: the bared ions (beyond the outermost neutrals, so with no neutral
+    neighbour) of the z-sorted ions, the first ``n_lo`` and the last ``n_hi``; ``bared``
+    takes 1 for them and 0 for the others."""
+    ni = z_i.shape[0]
+    n_lo = np.searchsorted(z_i, z_n[0], side="left")
+    n_hi = ni - np.searchsorted(z_i, z_n[-1], side="right")
+    for a in range(ni):
+        bared[a] = 1 if a < n_lo or a >= ni - n_hi else 0
+    return n_lo, n_hi
+
+
+@njit(cache=True)
+def extrapolate_ion_bands(z_n, m_n, z_i, n_lo, n_hi, sigma_n, sigma, v_d):
+    """Replace the drift ``v_d`` of the first ``n_lo`` and last ``n_hi`` of the z-sorted
+    ions (at least 4 others) by a limited linear fit over the next inner ions
+    (:func:`slabsph.boundary.extrapolate_linear`), in the neutrals' column-mass coordinate
+    interpolated to the ions. Only the neutrals around these ions are summed
+    (:func:`slabsph.boundary.surface_column_mass`); ``sigma_n``, ``sigma`` are work arrays
+    as long as the neutrals and the ions."""
+    ni, nn = z_i.shape[0], z_n.shape[0]
+    k = min(8, (ni - n_lo - n_hi) // 2)
+    # neutrals up to one beyond the deepest fit ion on either side
+    p_lo = min(nn, np.searchsorted(z_n, z_i[n_lo + k - 1], side="right") + 1)
+    p_hi = max(0, np.searchsorted(z_n, z_i[ni - n_hi - k], side="left") - 1)
+    surface_column_mass(m_n, p_lo, nn - p_hi, sigma_n)
+    lower = np.arange(n_lo + k)
+    upper = np.arange(ni - n_hi - k, ni)
+    sigma[:n_lo + k] = np.interp(z_i[:n_lo + k], z_n[:p_lo], sigma_n[:p_lo])
+    sigma[ni - n_hi - k:] = np.interp(z_i[ni - n_hi - k:], z_n[p_hi:], sigma_n[p_hi:])
+    extrapolate_linear(sigma, v_d, lower[:n_lo], lower[n_lo:])
+    extrapolate_linear(sigma, v_d, upper[k:], upper[:k])
