@@ -344,18 +344,39 @@ def _number_walk(zt, zs, t, start, h, eta, accept, max_iter, walks_before, n_out
 
 
 @njit(cache=True, fastmath=FASTMATH)
-def _number_walks(zt, zs, t0, t1, start, h, eta, accept, max_iter, passes, n_out, n_iter):
-    """:func:`_number_walk` of every target of ``[t0, t1)`` (after ``passes`` vectorised
-    passes: those left pending); returns how many failed. One call per chunk: a call per
-    target costs more than its walk (array arguments are reference-counted), and inlined
-    into :func:`number_density_h` the walks stop LLVM from vectorising its pass."""
+def _number_walks(zt, zs, t0, t1, p0, p1, start, h, eta, accept, max_iter, n_out, n_iter):
+    """:func:`_number_walk` of the targets of ``[t0, t1)`` outside the run ``[p0, p1)`` that
+    had the vectorised pass, and of those left pending inside it; returns how many failed.
+    One call per chunk: a call per target costs more than its walk (array arguments are
+    reference-counted), and inlined into :func:`number_density_h` the walks stop LLVM from
+    vectorising its pass."""
     bad = 0
     for t in range(t0, t1):
-        if passes == 0 or n_iter[t] < 0:
-            if not _number_walk(zt, zs, t, start[t], h, eta, accept, max_iter, passes, n_out,
+        passed = 1 if p0 <= t < p1 else 0
+        if passed == 0 or n_iter[t] < 0:
+            if not _number_walk(zt, zs, t, start[t], h, eta, accept, max_iter, passed, n_out,
                                 n_iter):
                 bad += 1
     return bad
+
+
+#: Targets trimmed off either end of a chunk whose window check fails, before the check is
+#: tried again (the targets next to a free surface, where the spacing grows, walk).
+_NUMBER_TRIM = 16
+
+
+@njit(cache=True)
+def _window_run(zt, h, zs, start, t0, t1):
+    """``(p0, p1, width)``: the targets ``[p0, p1)`` of the chunk ``[t0, t1)`` whose pairs a
+    window of ``width`` = 3 or 4 sources on either side holds (:func:`pair_window_covers`),
+    the whole chunk or the chunk less :data:`_NUMBER_TRIM` targets at one end; ``(t0, t0,
+    0)`` if neither."""
+    trim = min(_NUMBER_TRIM, t1 - t0)
+    for lo, hi in ((t0, t1), (t0 + trim, t1), (t0, t1 - trim)):
+        for width in (3, 4):
+            if pair_window_covers(zt, h, zs, zs, zs, start, lo, hi, width):
+                return lo, hi, width
+    return t0, t0, 0
 
 
 @njit(cache=True, parallel=True)
@@ -373,9 +394,10 @@ def number_density_h(zt, zs, first, last, h, eta, tol, max_iter, n_out, n_iter, 
     ``start`` (a search that gallops from the previous target's). Where a window of 3 (or
     4) sources on either side holds every source of every target of the chunk
     (:func:`pair_window_covers`; with eta = 1.2 a support holds 2.4 source spacings, so 3
-    where the spacing is regular; each width compiled costs seconds), the first iteration is a vectorised pass over that window
-    (:func:`_number_pass`); targets left pending, and those of other chunks, walk
-    (:func:`_number_walk`). ``n_iter[t]`` counts the iterations, -1 where the solve failed;
+    where the spacing is regular; each width compiled costs seconds), or does once a few
+    targets at one end are left out (:func:`_window_run`), the first iteration is a
+    vectorised pass over that window (:func:`_number_pass`); targets left pending, and the
+    others, walk (:func:`_number_walk`). ``n_iter[t]`` counts the iterations, -1 where the solve failed;
     returns the number of failed solves.
     """
     n_targets = last - first
@@ -392,14 +414,12 @@ def number_density_h(zt, zs, first, last, h, eta, tol, max_iter, n_out, n_iter, 
         for t in range(t0 + 1, t1):
             s = search_from(zs, zt[t], s, False)
             start[t] = s
-        passes = 1
-        if pair_window_covers(zt, h, zs, zs, zs, start, t0, t1, 3):
-            _number_pass(zt, zs, h, start, t0, t1, eta, accept, 3, n_out, n_iter)
-        elif pair_window_covers(zt, h, zs, zs, zs, start, t0, t1, 4):
-            _number_pass(zt, zs, h, start, t0, t1, eta, accept, 4, n_out, n_iter)
-        else:
-            passes = 0
-        failed[c] = _number_walks(zt, zs, t0, t1, start, h, eta, accept, max_iter, passes,
+        p0, p1, width = _window_run(zt, h, zs, start, t0, t1)
+        if width == 3:
+            _number_pass(zt, zs, h, start, p0, p1, eta, accept, 3, n_out, n_iter)
+        elif width == 4:
+            _number_pass(zt, zs, h, start, p0, p1, eta, accept, 4, n_out, n_iter)
+        failed[c] = _number_walks(zt, zs, t0, t1, p0, p1, start, h, eta, accept, max_iter,
                                   n_out, n_iter)
     total = 0
     for c in range(n_chunks):

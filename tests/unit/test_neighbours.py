@@ -140,3 +140,26 @@ def test_number_density_h_solves_against_direct_sums(jitter, clustered):
     # regular, which then decides the result (the chunks around the denser stretch walk)
     one = np.mean(it == 1)
     assert one > 0.99, f"only {one:.1%} of the targets converged in one iteration"
+
+
+def test_number_density_h_at_free_ends_trims_the_vectorised_run():
+    """A self-solve of a free set (no ghosts, as the ions of a free slab): the targets next
+    to either end have no full window, so the end chunks run the vectorised pass on all but
+    their few outer targets (:func:`slabsph.neighbours._window_run`), which walk; every
+    target's ``h n(h) = eta`` against the direct sum."""
+    from slabsph.neighbours import _NUMBER_CHUNK as _CHUNK, _window_run, number_density_h
+
+    rng = np.random.default_rng(5)
+    n = 3 * _CHUNK
+    z = np.arange(n) + 0.1 * rng.uniform(-0.5, 0.5, n)
+    h = np.full(n, 1.2)
+    dens, it, start = np.empty(n), np.zeros(n, dtype=np.int64), np.empty(n, np.int64)
+    for _ in range(2):                # a solve, then one from the solved h (the pass decides)
+        number_density_h(z, z, 0, n, h, 1.2, 1e-8, 50, dens, it, start)
+        assert np.all(it > 0), f"{np.sum(it <= 0)} solves failed"
+    err = np.max(np.abs(h * _brute_number_density(z, z, h) / 1.2 - 1.0))
+    assert err < 1e-8, f"h n(h) / eta - 1 up to {err:.2e}"
+    runs = [_window_run(z, h, z, start, t0, min(t0 + _CHUNK, n)) for t0 in (0, n - _CHUNK)]
+    (p0, p1, w0), (q0, q1, w1) = runs
+    assert w0 > 0 and 0 < p0 and p1 == _CHUNK, f"first chunk's vectorised run {runs[0]}"
+    assert w1 > 0 and q0 == n - _CHUNK and q1 < n, f"last chunk's vectorised run {runs[1]}"
