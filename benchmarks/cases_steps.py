@@ -2,9 +2,9 @@
 
 A sample is one call of :meth:`slabsph.Simulation.step` (both species' sorts, ghosts,
 densities, forces, the integrator and the next time step), timed after one warm-up step.
-The step cases keep one simulation per thread count and alternate their steps
-(:func:`benchmarks.common.time_interleaved`), so that the 2-thread speedup compares
-samples taken in the same minutes.
+The step cases keep one simulation per size and thread count and alternate their steps
+(:func:`benchmarks.common.time_interleaved`), so that the 2-thread speedup and the
+flatness of the cost in N compare samples taken in the same minutes.
 """
 
 from __future__ import annotations
@@ -59,28 +59,50 @@ def seed_overrides(n_total: int | None, threads: int, outdir: str, t_end: float 
     return out
 
 
+def _time_all_sizes(case: str, settings: Settings, sizes, make) -> tuple[dict, dict, list]:
+    """Simulations ``make(n, threads)`` for every size and thread count, their steps timed
+    in interleaved blocks (:func:`benchmarks.common.time_interleaved`), so that the cost per
+    particle at different N and the 2-thread speedup compare samples from the same minutes.
+    Returns the simulations and the samples by ``(n, threads)``, and failure records of the
+    sizes that could not be set up."""
+    sims, failures = {}, []
+    for n in sizes:
+        try:
+            for threads in settings.threads:
+                sims[n, threads] = make(n, threads)
+        except Exception as exc:  # noqa: BLE001
+            failures.append(failed(case, exc, n=n))
+            for threads in settings.threads:
+                sims.pop((n, threads), None)
+    samples = time_interleaved({key: (key[1], sim.step) for key, sim in sims.items()}, settings)
+    return sims, samples, failures
+
+
+_INTERLEAVED = "interleaved with the other thread counts and sizes"
+
+
 def run_hydro_step(settings: Settings) -> list[dict]:
     out = []
     tmp = tempfile.mkdtemp(prefix="slabsph_bench_")
     try:
-        for n in settings.sizes:
-            try:
-                sims = {threads: hydro_simulation(n, threads, tmp) for threads in settings.threads}
-                samples = time_interleaved({t: sim.step for t, sim in sims.items()}, settings)
-                for threads, sim in sims.items():
-                    s = summarise(samples[threads])
-                    lay = sim.hydro.layout
-                    zext = lay.extend_position(sim.neutrals.z)
-                    pairs = count_force_pairs(zext, lay.extend(sim.neutrals.h), lay.first, lay.last)
-                    rec = record("hydro_step", n, threads, s.pop("wall_s"), 1,
-                                 variant="soundwave box, 1% jitter", force_pairs=pairs,
-                                 evaluations_per_step=1, steps_taken=sim.clock.step,
-                                 timing="interleaved with the other thread counts", **s)
-                    out.append(rec)
-                    log(_line(rec))
-                del sims
-            except Exception as exc:  # noqa: BLE001
-                out.append(failed("hydro_step", exc, n=n))
+        try:
+            sims, samples, out = _time_all_sizes(
+                "hydro_step", settings, settings.sizes,
+                lambda n, threads: hydro_simulation(n, threads, f"{tmp}/{n}_{threads}"))
+        except Exception as exc:  # noqa: BLE001
+            return [failed("hydro_step", exc)]
+        for (n, threads), sim in sims.items():
+            s = summarise(samples[n, threads])
+            lay = sim.hydro.layout
+            zext = lay.extend_position(sim.neutrals.z)
+            pairs = count_force_pairs(zext, lay.extend(sim.neutrals.h), lay.first, lay.last)
+            rec = record("hydro_step", n, threads, s.pop("wall_s"), 1,
+                         variant="soundwave box, 1% jitter", force_pairs=pairs,
+                         evaluations_per_step=1, steps_taken=sim.clock.step, timing=_INTERLEAVED,
+                         **s)
+            out.append(rec)
+            log(_line(rec))
+        del sims
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
         numba.set_num_threads(max(settings.threads))
@@ -92,33 +114,31 @@ def run_twofluid_step(settings: Settings) -> list[dict]:
         return [skipped("twofluid_step", MISSING_SEED)]
     import slabsph
 
-    out = []
+    def make(n, threads):
+        # one step of the physics: the drift inside the step (with "sts" a step holds a
+        # variable number of drift stages; seed_run measures that)
+        cfg = slabsph.load_config(SEED_CONFIG, seed_overrides(
+            n, threads, f"{tmp}/{n}_{threads}", t_end=0.01, ad_integrator="explicit"))
+        return slabsph.Simulation(cfg)
+
     tmp = tempfile.mkdtemp(prefix="slabsph_bench_")
     try:
-        for n in settings.twofluid_sizes:
-            try:
-                # one step of the physics: the drift inside the step (with "sts" a step
-                # holds a variable number of drift stages; seed_run measures that)
-                sims = {}
-                for threads in settings.threads:
-                    cfg = slabsph.load_config(SEED_CONFIG, seed_overrides(
-                        n, threads, f"{tmp}/{threads}", t_end=0.01, ad_integrator="explicit"))
-                    sims[threads] = slabsph.Simulation(cfg)
-                samples = time_interleaved({t: sim.step for t, sim in sims.items()}, settings)
-                for threads, sim in sims.items():
-                    n_all = sim.neutrals.n + (sim.ions.n if sim.ions is not None else 0)
-                    s = summarise(samples[threads])
-                    rec = record("twofluid_step", n_all, threads, s.pop("wall_s"), 1,
-                                 variant="seed_paper.toml, explicit AD", ad_integrator="explicit",
-                                 n_neutral=sim.neutrals.n,
-                                 n_ion=sim.ions.n if sim.ions is not None else 0,
-                                 steps_taken=sim.clock.step,
-                                 timing="interleaved with the other thread counts", **s)
-                    out.append(rec)
-                    log(_line(rec))
-                del sims
-            except Exception as exc:  # noqa: BLE001
-                out.append(failed("twofluid_step", exc, n=n))
+        try:
+            sims, samples, out = _time_all_sizes("twofluid_step", settings,
+                                                 settings.twofluid_sizes, make)
+        except Exception as exc:  # noqa: BLE001
+            return [failed("twofluid_step", exc)]
+        for (n, threads), sim in sims.items():
+            n_all = sim.neutrals.n + (sim.ions.n if sim.ions is not None else 0)
+            s = summarise(samples[n, threads])
+            rec = record("twofluid_step", n_all, threads, s.pop("wall_s"), 1,
+                         variant="seed_paper.toml, explicit AD", ad_integrator="explicit",
+                         n_neutral=sim.neutrals.n,
+                         n_ion=sim.ions.n if sim.ions is not None else 0,
+                         steps_taken=sim.clock.step, timing=_INTERLEAVED, **s)
+            out.append(rec)
+            log(_line(rec))
+        del sims
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
         numba.set_num_threads(max(settings.threads))

@@ -80,24 +80,26 @@ INTERLEAVE_BLOCK_S = 0.15
 
 
 def time_interleaved(fns: dict, settings: Settings, warmup: int = 1) -> dict:
-    """:func:`time_samples` of several thread counts at once, ``fns[threads]`` a call to
-    time with that many Numba threads. Blocks of calls (about :data:`INTERLEAVE_BLOCK_S`
-    each, after one untimed call that wakes the threads) alternate between the thread
-    counts until each has its ``settings.min_time`` and ``settings.min_repeats``. On a
-    shared machine whose speed drifts from minute to minute both series then see the same
-    phases, so that their ratio, the speedup, is not biased by the drift."""
-    for threads, fn in fns.items():
+    """:func:`time_samples` of several configurations at once: ``fns[key] = (threads, call)``,
+    a call to time with that many Numba threads (the keys are, for example, particle
+    number and thread count). Blocks of calls (about :data:`INTERLEAVE_BLOCK_S` each, after
+    one untimed call that wakes the threads) alternate between the configurations until
+    each has its ``settings.min_time`` and ``settings.min_repeats``. On a shared machine
+    whose speed drifts from minute to minute all series then see the same phases, so that
+    their ratios (the speedup of the threads, the flatness of the cost in N) are not biased
+    by the drift."""
+    for threads, fn in fns.values():
         numba.set_num_threads(threads)
         for _ in range(warmup):
             fn()
-    samples = {threads: [] for threads in fns}
+    samples = {key: [] for key in fns}
     totals = dict.fromkeys(fns, 0.0)
 
     def pending():
-        return [t for t in fns if totals[t] < settings.min_time or len(samples[t]) < settings.min_repeats]
+        return [k for k in fns if totals[k] < settings.min_time or len(samples[k]) < settings.min_repeats]
 
     while pending():
-        for threads, fn in fns.items():
+        for key, (threads, fn) in fns.items():
             numba.set_num_threads(threads)
             fn()
             block = 0.0
@@ -105,9 +107,9 @@ def time_interleaved(fns: dict, settings: Settings, warmup: int = 1) -> dict:
                 t0 = time.perf_counter()
                 fn()
                 dt = time.perf_counter() - t0
-                samples[threads].append(dt)
+                samples[key].append(dt)
                 block += dt
-            totals[threads] += block
+            totals[key] += block
     return samples
 
 
