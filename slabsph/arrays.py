@@ -15,7 +15,7 @@ from __future__ import annotations
 import itertools
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 _PAGE = 4096
 _LINE = 64
@@ -74,25 +74,47 @@ class WorkBuffers:
         return tuple([self.get(name, n, dtype) for name in names])
 
 
-@njit(cache=True)
+#: Elements per parallel chunk of :func:`is_sorted` and :func:`largest`.
+_SCAN_CHUNK = 32768
+
+
+@njit(cache=True, parallel=True)
 def is_sorted(z) -> bool:
-    """Whether ``z`` is in non-decreasing order (a serial pass that stops at the first
-    descent; NumPy's ``any(z[1:] < z[:-1])`` allocates and costs some 8 us at N = 5000)."""
-    for i in range(1, z.shape[0]):
-        if z[i] < z[i - 1]:
-            return False
-    return True
+    """Whether ``z`` is in non-decreasing order, by parallel chunks (NumPy's ``any(z[1:] <
+    z[:-1])`` allocates, is serial and costs some 8 us at N = 5000)."""
+    n = z.shape[0]
+    n_chunks = (n + _SCAN_CHUNK - 1) // _SCAN_CHUNK
+    descents = np.empty(max(n_chunks, 1), dtype=np.int64)   # (np.zeros and .sum() would be
+    for ch in prange(n_chunks):                              # parallel regions of their own)
+        count = 0
+        for i in range(max(ch * _SCAN_CHUNK, 1), min((ch + 1) * _SCAN_CHUNK, n)):
+            count += z[i] < z[i - 1]
+        descents[ch] = count
+    total = 0
+    for ch in range(n_chunks):
+        total += descents[ch]
+    return total == 0
 
 
-@njit(cache=True)
+@njit(cache=True, parallel=True)
 def largest(arrays) -> float:
     """The largest element of a tuple of arrays (``-inf`` if all are empty, NaN if any
-    element is NaN, as ``np.max``): one call where ``max(np.max(a), np.max(b), ...)``
-    pays NumPy's reduction overhead per array."""
+    element is NaN, as ``np.max``), by parallel chunks: one call where ``max(np.max(a),
+    np.max(b), ...)`` pays NumPy's serial reduction and its overhead per array."""
     best = -np.inf
     for a in arrays:
-        for x in a:
-            if np.isnan(x):
+        n = a.shape[0]
+        n_chunks = (n + _SCAN_CHUNK - 1) // _SCAN_CHUNK
+        per_chunk = np.empty(max(n_chunks, 1))
+        for ch in prange(n_chunks):
+            b = -np.inf
+            nan = False
+            for i in range(ch * _SCAN_CHUNK, min((ch + 1) * _SCAN_CHUNK, n)):
+                nan |= np.isnan(a[i])
+                b = max(b, a[i])
+            per_chunk[ch] = np.nan if nan else b
+        for ch in range(n_chunks):
+            if np.isnan(per_chunk[ch]):
                 return np.nan
-            best = max(best, x)
+            best = max(best, per_chunk[ch])
     return best

@@ -173,12 +173,12 @@ class GhostLayout:
         return self._extend_one(v, VECTOR)
 
 
-@njit(cache=True)
+@njit(cache=True, parallel=True)
 def _wrap_periodic(z, zmin, zmax):
     """Shift positions by whole periods into ``[zmin, zmax)`` (a loop with ``np.mod`` in it
     measured 30x slower, even where nothing needs wrapping)."""
     length = zmax - zmin
-    for i in range(z.shape[0]):
+    for i in prange(z.shape[0]):
         x = z[i]
         if x < zmin or x >= zmax:
             x -= length * np.floor((x - zmin) / length)
