@@ -25,6 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit, prange
 
+from .arrays import largest
 from .kernels import SUPPORT
 
 
@@ -58,7 +59,7 @@ def _imaged(x, parity, sign, shift):
 
 
 #: Slots per parallel chunk of :func:`copy_real_slots`.
-_COPY_CHUNK = 16384
+_COPY_CHUNK = 4096
 
 
 @njit(cache=True, parallel=True)
@@ -235,7 +236,7 @@ class Boundary:
 
 
 @njit(cache=True)
-def band_size(z, h, band, upper):
+def band_size(z, h, h_max, band, upper):
     """Particles (counted from the surface) whose rates need replacing, at the lower surface
     ``z[0]`` of the z-sorted particles or, with ``upper``, at the upper one ``z[-1]``.
 
@@ -245,13 +246,11 @@ def band_size(z, h, band, upper):
     both rules give 4h; with h growing outwards the second one is the stricter.
 
     The depths grow away from the surface, so each pass stops where no deeper particle can
-    satisfy its test any more (depth beyond the largest reach ``max(band, 2) h_max``): the
-    cost is that of the bands, not of the whole slab.
+    satisfy its test any more (depth beyond the largest reach ``max(band, 2) h_max``, with
+    ``h_max`` the largest ``h``, which the caller has): the cost is that of the bands, not
+    of the whole slab.
     """
     n = z.shape[0]
-    h_max = 0.0
-    for k in range(n):
-        h_max = max(h_max, h[k])
     deepest = -np.inf        # deepest particle whose own kernel reaches past the surface
     reach = -np.inf          # farthest such a particle's kernel reaches inwards
     for k in range(n):
@@ -281,8 +280,9 @@ def band_sizes(z, h, band: float, n_fit: int) -> tuple[int, int]:
     slab (:func:`band_size`), counted from each surface of the z-sorted particles, checked
     to leave ``n_fit`` fit particles inside each, whose rates are complete SPH sums."""
     n = z.shape[0]
-    n_lo = band_size(z, h, band, False)
-    n_hi = band_size(z, h, band, True)
+    h_max = largest((h,))
+    n_lo = band_size(z, h, h_max, band, False)
+    n_hi = band_size(z, h, h_max, band, True)
     if n_lo + n_hi + 2 * n_fit > n:
         raise ValueError(f"too few particles ({n}) for boundary bands of {n_lo} + {n_hi} particles "
                          f"and {n_fit} fit particles on each side")

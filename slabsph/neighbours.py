@@ -106,7 +106,7 @@ def offsets_cover(z, h, h_first, lo, hi, width, mutual, right_reach, left_reach)
 
 
 #: Particles per parallel chunk of :func:`support_reach`.
-_SCAN_CHUNK = 16384
+_SCAN_CHUNK = 4096
 
 
 @njit(cache=True, parallel=True)

@@ -177,8 +177,9 @@ class TwoFluid:
             # bared ions (beyond the last neutral) join the boundary region (paper, sec. II)
             n_lo, n_hi = mark_bared(ions.z, neutrals.z, ions.bared)
         if bnd.kind == "extrapolate":
-            n_lo = max(n_lo, band_size(ions.z, ions.h, bnd.band, False))
-            n_hi = max(n_hi, band_size(ions.z, ions.h, bnd.band, True))
+            h_max = arrays.largest((ions.h,))
+            n_lo = max(n_lo, band_size(ions.z, ions.h, h_max, bnd.band, False))
+            n_hi = max(n_hi, band_size(ions.z, ions.h, h_max, bnd.band, True))
 
         # -- ion masses (eq. 5) and field ----------------------------------------------------
         # Each ion's volume is its SPH number-density volume V_a = 1 / sum_b W_ab = h_a / eta,
