@@ -13,6 +13,7 @@ most 4 KiB per array.
 from __future__ import annotations
 
 import itertools
+import weakref
 
 import numpy as np
 from numba import njit, prange
@@ -23,15 +24,37 @@ _LINE = 64
 #: odd, so that 64 consecutive arrays all get different offsets
 _STAGGER_LINES = 9
 _slots = itertools.count()
+#: Spare elements before and after every array :func:`empty` makes: room for the ghost
+#: slots of an extended view of it (:func:`padded_view`), with no copy of the real slots.
+GHOST_PAD = 64
+#: The buffers :func:`empty` made, by id: only their padding may be written as ghost slots.
+_padded_buffers: "weakref.WeakValueDictionary[int, np.ndarray]" = weakref.WeakValueDictionary()
 
 
 def empty(n: int, dtype=np.float64) -> np.ndarray:
-    """An uninitialised contiguous array of ``n`` elements, with its start staggered (above)."""
+    """An uninitialised contiguous array of ``n`` elements, with its start staggered (above)
+    and :data:`GHOST_PAD` spare elements on either side in its buffer."""
     dtype = np.dtype(dtype)
-    raw = np.empty(int(n) + _PAGE // dtype.itemsize, dtype=dtype)
+    pad = GHOST_PAD
+    raw = np.empty(int(n) + 2 * pad + _PAGE // dtype.itemsize, dtype=dtype)
     target = (next(_slots) * _STAGGER_LINES * _LINE) % _PAGE
-    shift = ((target - raw.ctypes.data) % _PAGE) // dtype.itemsize
-    return raw[shift:shift + int(n)]
+    shift = ((target - raw.ctypes.data - pad * dtype.itemsize) % _PAGE) // dtype.itemsize
+    _padded_buffers[id(raw)] = raw
+    return raw[shift + pad:shift + pad + int(n)]
+
+
+def padded_view(a: np.ndarray, n_before: int, n_after: int):
+    """The array ``a`` (made by :func:`empty`) with ``n_before`` elements of its buffer
+    before it and ``n_after`` after it, as one contiguous view; None if ``a`` is not such an
+    array or its buffer has too little room. Writing the extra elements leaves ``a`` as it
+    is: they are the padding of its own buffer."""
+    base = a.base
+    if base is None or _padded_buffers.get(id(base)) is not base or a.ndim != 1:
+        return None
+    offset = (a.ctypes.data - base.ctypes.data) // a.itemsize
+    if offset < n_before or offset + a.shape[0] + n_after > base.shape[0]:
+        return None
+    return base[offset - n_before:offset + a.shape[0] + n_after]
 
 
 def zeros(n: int, dtype=np.float64) -> np.ndarray:

@@ -25,7 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit, prange
 
-from .arrays import largest
+from .arrays import largest, padded_view
 from .kernels import SUPPORT
 
 
@@ -149,9 +149,19 @@ class GhostLayout:
 
     def extended(self, reals, parity, outs) -> tuple[np.ndarray, ...]:
         """The extended fields, to be read only: the real arrays themselves when there are
-        no ghosts (no copy), else ``outs`` filled by :meth:`fill`."""
+        no ghosts; where each real array's buffer has room for the ghosts on either side
+        (:func:`slabsph.arrays.padded_view`, particle arrays do), views of those buffers with
+        only their ghost slots filled (no copy of the real slots: some 14 passes over memory
+        per hydro step of a periodic box); else ``outs`` filled by :meth:`fill`.
+
+        A view's real slots are the real arrays: they change with them, while its ghost
+        slots keep the values of this call until the next."""
         if self.is_identity:
             return tuple(reals)
+        views = tuple([padded_view(real, self.n_left, self.n_right) for real in reals])
+        if all(view is not None for view in views):
+            self.fill_ghosts(views, parity)
+            return views
         self.fill(reals, parity, outs)
         return tuple(outs)
 

@@ -27,3 +27,42 @@ def test_largest_matches_numpy_and_keeps_nan():
     b[_SCAN_CHUNK + 1234] = np.nan     # in the second parallel chunk
     assert np.isnan(largest((a, b, c))), "a NaN must propagate, as it does through np.max"
     assert largest((np.empty(0),)) == -np.inf
+
+
+def test_padded_view_writes_only_the_padding():
+    from slabsph.arrays import GHOST_PAD, empty, padded_view
+
+    a = empty(100)
+    a[:] = np.arange(100.0)
+    view = padded_view(a, 3, 5)
+    assert view is not None and view.shape == (108,)
+    view[:3] = -1.0
+    view[-5:] = -2.0
+    assert np.array_equal(a, np.arange(100.0)), "the padding overlaps the array"
+    assert np.shares_memory(view, a) and np.array_equal(view[3:-5], a)
+    assert padded_view(a, GHOST_PAD, GHOST_PAD) is not None, "GHOST_PAD on either side"
+    assert padded_view(a, 10**6, 0) is None, "more ghosts than the buffer has room for"
+    assert padded_view(np.arange(100.0)[10:20], 1, 1) is None, "not a padded buffer"
+
+
+@pytest.mark.parametrize("kind", ["periodic", "reflect"])
+def test_extended_views_equal_extended_copies(kind):
+    """Ghost layouts extend particle arrays as views of their padded buffers; the result is
+    that of the copies made for arrays without padding."""
+    from slabsph.arrays import copy
+    from slabsph.boundary import POSITION, SCALAR, VECTOR, Boundary
+
+    rng = np.random.default_rng(2)
+    z = np.sort(rng.uniform(0.0, 1.0, 200))
+    v, h = rng.normal(size=200), rng.uniform(0.01, 0.02, 200)
+    lay = Boundary(kind, 0.0, 1.0).ghosts(z, 0.05)
+    assert 0 < lay.n_left + lay.n_right
+    parity = (POSITION, VECTOR, SCALAR)
+    outs = tuple(np.empty(lay.n_ext) for _ in range(3))
+    want = lay.extended((z, v, h), parity, outs)          # plain arrays: copies into outs
+    assert all(w is o for w, o in zip(want, outs))
+    padded = (copy(z), copy(v), copy(h))
+    got = lay.extended(padded, parity, tuple(np.empty(lay.n_ext) for _ in range(3)))
+    for name, g, w, real in zip(("z", "v", "h"), got, want, padded):
+        assert np.shares_memory(g, real), f"{name}: a copy, not a view"
+        assert np.array_equal(g, w), f"{name}: view and copy differ"
