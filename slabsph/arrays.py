@@ -123,22 +123,31 @@ def is_sorted(z) -> bool:
 @njit(cache=True, parallel=True)
 def largest(arrays) -> float:
     """The largest element of a tuple of arrays (``-inf`` if all are empty, NaN if any
-    element is NaN, as ``np.max``), by parallel chunks: one call where ``max(np.max(a),
-    np.max(b), ...)`` pays NumPy's serial reduction and its overhead per array."""
+    element is NaN, as ``np.max``): one call and one parallel region over the chunks of all
+    the arrays, where ``max(np.max(a), np.max(b), ...)`` pays NumPy's serial reduction and
+    its overhead per array."""
+    n_arrays = len(arrays)
+    first_chunk = np.empty(n_arrays + 1, dtype=np.int64)
+    first_chunk[0] = 0
+    for k in range(n_arrays):
+        first_chunk[k + 1] = first_chunk[k] + (arrays[k].shape[0] + _SCAN_CHUNK - 1) // _SCAN_CHUNK
+    n_chunks = first_chunk[n_arrays]
+    per_chunk = np.empty(max(n_chunks, 1))
+    for g in prange(n_chunks):
+        k = 0
+        while first_chunk[k + 1] <= g:
+            k += 1
+        a = arrays[k]
+        lo = (g - first_chunk[k]) * _SCAN_CHUNK
+        b = -np.inf
+        nan = False
+        for i in range(lo, min(lo + _SCAN_CHUNK, a.shape[0])):
+            nan |= np.isnan(a[i])
+            b = max(b, a[i])
+        per_chunk[g] = np.nan if nan else b
     best = -np.inf
-    for a in arrays:
-        n = a.shape[0]
-        n_chunks = (n + _SCAN_CHUNK - 1) // _SCAN_CHUNK
-        per_chunk = np.empty(max(n_chunks, 1))
-        for ch in prange(n_chunks):
-            b = -np.inf
-            nan = False
-            for i in range(ch * _SCAN_CHUNK, min((ch + 1) * _SCAN_CHUNK, n)):
-                nan |= np.isnan(a[i])
-                b = max(b, a[i])
-            per_chunk[ch] = np.nan if nan else b
-        for ch in range(n_chunks):
-            if np.isnan(per_chunk[ch]):
-                return np.nan
-            best = max(best, per_chunk[ch])
+    for g in range(n_chunks):
+        if np.isnan(per_chunk[g]):
+            return np.nan
+        best = max(best, per_chunk[g])
     return best
