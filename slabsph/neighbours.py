@@ -362,19 +362,19 @@ def _number_walks(zt, zs, t0, t1, p0, p1, start, h, eta, accept, max_iter, n_out
 
 #: Targets trimmed off either end of a chunk whose window check fails, before the check is
 #: tried again (the targets next to a free surface, where the spacing grows, walk).
-_NUMBER_TRIM = 16
+WINDOW_TRIM = 16
 
 
 @njit(cache=True)
-def _window_run(zt, h, zs, start, t0, t1):
+def window_run(zt, ht, zs, right_reach, left_reach, start, t0, t1, w_min, w_max):
     """``(p0, p1, width)``: the targets ``[p0, p1)`` of the chunk ``[t0, t1)`` whose pairs a
-    window of ``width`` = 3 or 4 sources on either side holds (:func:`pair_window_covers`),
-    the whole chunk or the chunk less :data:`_NUMBER_TRIM` targets at one end; ``(t0, t0,
-    0)`` if neither."""
-    trim = min(_NUMBER_TRIM, t1 - t0)
+    window of ``width`` (``w_min .. w_max``, the narrowest that does) sources on either
+    side holds (:func:`pair_window_covers`): the whole chunk, or the chunk less
+    :data:`WINDOW_TRIM` targets at one end; ``(t0, t0, 0)`` if neither."""
+    trim = min(WINDOW_TRIM, t1 - t0)
     for lo, hi in ((t0, t1), (t0 + trim, t1), (t0, t1 - trim)):
-        for width in (3, 4):
-            if pair_window_covers(zt, h, zs, zs, zs, start, lo, hi, width):
+        for width in range(w_min, w_max + 1):
+            if pair_window_covers(zt, ht, zs, right_reach, left_reach, start, lo, hi, width):
                 return lo, hi, width
     return t0, t0, 0
 
@@ -395,7 +395,7 @@ def number_density_h(zt, zs, first, last, h, eta, tol, max_iter, n_out, n_iter, 
     4) sources on either side holds every source of every target of the chunk
     (:func:`pair_window_covers`; with eta = 1.2 a support holds 2.4 source spacings, so 3
     where the spacing is regular; each width compiled costs seconds), or does once a few
-    targets at one end are left out (:func:`_window_run`), the first iteration is a
+    targets at one end are left out (:func:`window_run`), the first iteration is a
     vectorised pass over that window (:func:`_number_pass`); targets left pending, and the
     others, walk (:func:`_number_walk`). ``n_iter[t]`` counts the iterations, -1 where the solve failed;
     returns the number of failed solves.
@@ -414,7 +414,7 @@ def number_density_h(zt, zs, first, last, h, eta, tol, max_iter, n_out, n_iter, 
         for t in range(t0 + 1, t1):
             s = search_from(zs, zt[t], s, False)
             start[t] = s
-        p0, p1, width = _window_run(zt, h, zs, start, t0, t1)
+        p0, p1, width = window_run(zt, h, zs, zs, zs, start, t0, t1, 3, 4)
         if width == 3:
             _number_pass(zt, zs, h, start, p0, p1, eta, accept, 3, n_out, n_iter)
         elif width == 4:

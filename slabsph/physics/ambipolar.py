@@ -13,7 +13,7 @@ import numpy as np
 from numba import njit, prange
 
 from ..kernels import FASTMATH, NORM_1D, SUPPORT, m4_dshape_masked, m4_shape
-from ..neighbours import pair_window_covers, search_from, searched_ranges, support_reach
+from ..neighbours import search_from, searched_ranges, support_reach, window_run
 from .hydro import SWEEP_CHUNK, monaghan_pi_slope
 
 
@@ -121,25 +121,27 @@ def neutrals_at_targets(zt, ht, first, last, zs, hs, hinv_s, m, vol, v, c, start
     ``hinv_s`` are the sources' ``1 / h``. Targets without sources get NaN.
 
     ``start[t]`` is each target's first source at or right of it (as the number-density
-    solve of the targets among the sources leaves it). In chunks where a window of
-    :data:`TARGET_WINDOW` sources on either side holds every pair
-    (:func:`slabsph.neighbours.pair_window_covers`, with the sources' reaches, which go
-    into ``right_reach``, ``left_reach``) the sums run over that fixed window, which
-    vectorises; other chunks find their pair ranges (into ``lo``, ``hi``) and sum them.
+    solve of the targets among the sources leaves it). Where a window of
+    :data:`TARGET_WINDOW` sources on either side holds every pair of the targets of a
+    chunk, or of all but a few at one end (:func:`slabsph.neighbours.window_run`, with the
+    sources' reaches, which go into ``right_reach``, ``left_reach``), the sums run over
+    that fixed window, which vectorises; the other targets find their pair ranges (into
+    ``lo``, ``hi``) and sum them.
     """
     support_reach(zs, hs, right_reach, left_reach)
     n_chunks = (last - first + _TARGET_CHUNK - 1) // _TARGET_CHUNK
     for ch in prange(n_chunks):
         t0 = first + ch * _TARGET_CHUNK
         t1 = min(t0 + _TARGET_CHUNK, last)
-        if pair_window_covers(zt, ht, zs, right_reach, left_reach, start, t0, t1,
-                              TARGET_WINDOW):
-            _neutral_window_pass(zt, ht, t0, t1, zs, hinv_s, m, vol, v, c, start, rho_out,
-                                 v_out, c_out)
-        else:
-            searched_ranges(zt, ht, zs, right_reach, left_reach, t0, t1, lo, hi)
-            _neutral_range_sums(zt, ht, t0, t1, zs, hinv_s, m, vol, v, c, lo, hi, rho_out,
-                                v_out, c_out)
+        p0, p1, _ = window_run(zt, ht, zs, right_reach, left_reach, start, t0, t1,
+                               TARGET_WINDOW, TARGET_WINDOW)
+        _neutral_window_pass(zt, ht, p0, p1, zs, hinv_s, m, vol, v, c, start, rho_out, v_out,
+                             c_out)
+        for r0, r1 in ((t0, p0), (p1, t1)):       # the targets outside the window's run
+            if r1 > r0:
+                searched_ranges(zt, ht, zs, right_reach, left_reach, r0, r1, lo, hi)
+                _neutral_range_sums(zt, ht, r0, r1, zs, hinv_s, m, vol, v, c, lo, hi,
+                                    rho_out, v_out, c_out)
 
 
 @njit(cache=True, parallel=True, fastmath=FASTMATH)

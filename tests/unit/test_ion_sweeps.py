@@ -179,3 +179,40 @@ def test_neutrals_at_targets_against_all_pairs(clustered):
             for t0 in range(0, zt.size, _TARGET_CHUNK)]
     # every chunk on the regular lattice; around the denser stretch some chunks but not all
     assert (any(fits) and not all(fits)) if clustered else all(fits), fits
+
+
+def test_neutrals_at_targets_at_free_ends_against_all_pairs():
+    """Targets out to the ends of the sources (the ions of a free slab): the end chunks sum
+    the fixed window for all but their outer targets (:func:`slabsph.neighbours.window_run`,
+    checked), which search their ranges; all against all-pairs sums."""
+    from slabsph.neighbours import support_reach, window_run
+    from slabsph.physics.ambipolar import TARGET_WINDOW, _TARGET_CHUNK, neutrals_at_targets
+    from tests.helpers.analytic import m4_w
+
+    rng = np.random.default_rng(23)
+    ns = 3 * _TARGET_CHUNK
+    zs = np.arange(ns) + 0.2 * rng.uniform(-0.5, 0.5, ns)
+    hs = 1.2 * rng.uniform(0.97, 1.03, ns)
+    zt = np.sort(rng.uniform(zs[0] - 0.3, zs[-1] + 0.3, ns))
+    ht = 1.2 * rng.uniform(0.97, 1.03, zt.size)
+    m, rho = rng.uniform(0.8, 1.2, ns), rng.uniform(0.9, 1.1, ns)
+    v, c = np.sin(zs / 40.0), 1.0 + 0.2 * np.cos(zs / 25.0)
+    start = np.searchsorted(zs, zt, side="left")
+    reach = (np.empty(ns), np.empty(ns))
+    out = [np.empty(zt.size) for _ in range(3)]
+    neutrals_at_targets(zt, ht, 0, zt.size, zs, hs, 1.0 / hs, m, m / rho, v, c, start, *reach,
+                        np.empty(zt.size, np.int64), np.empty(zt.size, np.int64), *out)
+    r = np.abs(zt[:, None] - zs[None, :])
+    w = 0.5 * (m4_w(r, ht[:, None]) + m4_w(r, hs[None, :]))
+    wv = w * (m / rho)[None, :]
+    want = (w @ m, (wv @ v) / wv.sum(axis=1), (wv @ c) / wv.sum(axis=1))
+    for name, got, ref in zip(("rho_n", "v_n", "c_n"), out, want):
+        err = np.max(np.abs(got - ref)) / np.max(np.abs(ref))
+        assert err < 1e-12, f"{name} at the ions off by {err:.2e}"
+    right, left = np.empty(ns), np.empty(ns)
+    support_reach(zs, hs, right, left)
+    first, last = (window_run(zt, ht, zs, right, left, start, t0, t0 + _TARGET_CHUNK,
+                              TARGET_WINDOW, TARGET_WINDOW)
+                   for t0 in (0, zt.size - _TARGET_CHUNK))
+    assert first[2] > 0 and 0 < first[0] and first[1] == _TARGET_CHUNK, f"first chunk's run {first}"
+    assert last[2] > 0 and last[1] < zt.size, f"last chunk's run {last}"

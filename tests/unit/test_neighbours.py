@@ -145,9 +145,9 @@ def test_number_density_h_solves_against_direct_sums(jitter, clustered):
 def test_number_density_h_at_free_ends_trims_the_vectorised_run():
     """A self-solve of a free set (no ghosts, as the ions of a free slab): the targets next
     to either end have no full window, so the end chunks run the vectorised pass on all but
-    their few outer targets (:func:`slabsph.neighbours._window_run`), which walk; every
+    their few outer targets (:func:`slabsph.neighbours.window_run`), which walk; every
     target's ``h n(h) = eta`` against the direct sum."""
-    from slabsph.neighbours import _NUMBER_CHUNK as _CHUNK, _window_run, number_density_h
+    from slabsph.neighbours import _NUMBER_CHUNK as _CHUNK, number_density_h, window_run
 
     rng = np.random.default_rng(5)
     n = 3 * _CHUNK
@@ -159,7 +159,8 @@ def test_number_density_h_at_free_ends_trims_the_vectorised_run():
         assert np.all(it > 0), f"{np.sum(it <= 0)} solves failed"
     err = np.max(np.abs(h * _brute_number_density(z, z, h) / 1.2 - 1.0))
     assert err < 1e-8, f"h n(h) / eta - 1 up to {err:.2e}"
-    runs = [_window_run(z, h, z, start, t0, min(t0 + _CHUNK, n)) for t0 in (0, n - _CHUNK)]
+    runs = [window_run(z, h, z, z, z, start, t0, min(t0 + _CHUNK, n), 3, 4)
+            for t0 in (0, n - _CHUNK)]
     (p0, p1, w0), (q0, q1, w1) = runs
     assert w0 > 0 and 0 < p0 and p1 == _CHUNK, f"first chunk's vectorised run {runs[0]}"
     assert w1 > 0 and q0 == n - _CHUNK and q1 < n, f"last chunk's vectorised run {runs[1]}"
