@@ -136,6 +136,25 @@ def test_neville_is_exact_for_polynomials_of_its_degree(npts):
     assert err < 1e-10, f"Neville through {npts} points off by {err:.2e} on a degree-{npts - 1} polynomial"
 
 
+def _check_neutrals_at_targets(zt, ht, zs, hs, m, rho, v, c, start, what):
+    """:func:`neutrals_at_targets` against all-pairs sums of the symmetrised kernel (1e-12)."""
+    from slabsph.physics.ambipolar import neutrals_at_targets
+    from tests.helpers.analytic import m4_w
+
+    ns = zs.size
+    out = [np.empty(zt.size) for _ in range(3)]
+    neutrals_at_targets(zt, ht, 0, zt.size, zs, hs, 1.0 / hs, m, m / rho, v, c, start,
+                        np.empty(ns), np.empty(ns), np.empty(zt.size, np.int64),
+                        np.empty(zt.size, np.int64), *out)
+    r = np.abs(zt[:, None] - zs[None, :])
+    w = 0.5 * (m4_w(r, ht[:, None]) + m4_w(r, hs[None, :]))
+    wv = w * (m / rho)[None, :]
+    want = (w @ m, (wv @ v) / wv.sum(axis=1), (wv @ c) / wv.sum(axis=1))
+    for name, got, ref in zip(("rho_n", "v_n", "c_n"), out, want):
+        err = np.max(np.abs(got - ref)) / np.max(np.abs(ref))
+        assert err < 1e-12, f"{name} at the ions off by {err:.2e} ({what})"
+
+
 @pytest.mark.parametrize("clustered", [False, True])
 def test_neutrals_at_targets_against_all_pairs(clustered):
     """Density, velocity and sound speed of the neutrals at the ions against all-pairs sums
@@ -143,8 +162,7 @@ def test_neutrals_at_targets_against_all_pairs(clustered):
     fixed-window pass (checked), and a 3x denser stretch sends some chunks through the
     searched pair ranges."""
     from slabsph.neighbours import pair_window_covers, support_reach
-    from slabsph.physics.ambipolar import TARGET_WINDOW, _TARGET_CHUNK, neutrals_at_targets
-    from tests.helpers.analytic import m4_w
+    from slabsph.physics.ambipolar import TARGET_WINDOW, _TARGET_CHUNK
 
     rng = np.random.default_rng(17 + clustered)
     ns = 3 * _TARGET_CHUNK
@@ -160,18 +178,7 @@ def test_neutrals_at_targets_against_all_pairs(clustered):
     v = np.sin(zs / 40.0)
     c = 1.0 + 0.2 * np.cos(zs / 25.0)
     start = np.searchsorted(zs, zt, side="left")
-    reach = (np.empty(ns), np.empty(ns))
-    ranges = (np.empty(zt.size, np.int64), np.empty(zt.size, np.int64))
-    out = [np.empty(zt.size) for _ in range(3)]
-    neutrals_at_targets(zt, ht, 0, zt.size, zs, hs, 1.0 / hs, m, m / rho, v, c, start, *reach,
-                        *ranges, *out)
-    r = np.abs(zt[:, None] - zs[None, :])
-    w = 0.5 * (m4_w(r, ht[:, None]) + m4_w(r, hs[None, :]))
-    wv = w * (m / rho)[None, :]
-    want = (w @ m, (wv @ v) / wv.sum(axis=1), (wv @ c) / wv.sum(axis=1))
-    for name, got, ref in zip(("rho_n", "v_n", "c_n"), out, want):
-        err = np.max(np.abs(got - ref)) / np.max(np.abs(ref))
-        assert err < 1e-12, f"{name} at the ions off by {err:.2e} (clustered={clustered})"
+    _check_neutrals_at_targets(zt, ht, zs, hs, m, rho, v, c, start, f"clustered={clustered}")
     right, left = np.empty(ns), np.empty(ns)
     support_reach(zs, hs, right, left)
     fits = [pair_window_covers(zt, ht, zs, right, left, start, t0,
@@ -186,8 +193,7 @@ def test_neutrals_at_targets_at_free_ends_against_all_pairs():
     the fixed window for all but their outer targets (:func:`slabsph.neighbours.window_run`,
     checked), which search their ranges; all against all-pairs sums."""
     from slabsph.neighbours import support_reach, window_run
-    from slabsph.physics.ambipolar import TARGET_WINDOW, _TARGET_CHUNK, neutrals_at_targets
-    from tests.helpers.analytic import m4_w
+    from slabsph.physics.ambipolar import TARGET_WINDOW, _TARGET_CHUNK
 
     rng = np.random.default_rng(23)
     ns = 3 * _TARGET_CHUNK
@@ -198,17 +204,7 @@ def test_neutrals_at_targets_at_free_ends_against_all_pairs():
     m, rho = rng.uniform(0.8, 1.2, ns), rng.uniform(0.9, 1.1, ns)
     v, c = np.sin(zs / 40.0), 1.0 + 0.2 * np.cos(zs / 25.0)
     start = np.searchsorted(zs, zt, side="left")
-    reach = (np.empty(ns), np.empty(ns))
-    out = [np.empty(zt.size) for _ in range(3)]
-    neutrals_at_targets(zt, ht, 0, zt.size, zs, hs, 1.0 / hs, m, m / rho, v, c, start, *reach,
-                        np.empty(zt.size, np.int64), np.empty(zt.size, np.int64), *out)
-    r = np.abs(zt[:, None] - zs[None, :])
-    w = 0.5 * (m4_w(r, ht[:, None]) + m4_w(r, hs[None, :]))
-    wv = w * (m / rho)[None, :]
-    want = (w @ m, (wv @ v) / wv.sum(axis=1), (wv @ c) / wv.sum(axis=1))
-    for name, got, ref in zip(("rho_n", "v_n", "c_n"), out, want):
-        err = np.max(np.abs(got - ref)) / np.max(np.abs(ref))
-        assert err < 1e-12, f"{name} at the ions off by {err:.2e}"
+    _check_neutrals_at_targets(zt, ht, zs, hs, m, rho, v, c, start, "free ends")
     right, left = np.empty(ns), np.empty(ns)
     support_reach(zs, hs, right, left)
     first, last = (window_run(zt, ht, zs, right, left, start, t0, t0 + _TARGET_CHUNK,
