@@ -141,16 +141,17 @@ class TwoFluid:
         width = 1.25 * SUPPORT * arrays.largest((ions.h, ions.h_x, neutrals.h_x))
         lay_i = bnd.ghosts(ions.z, width) if bnd.has_ghosts else bnd.ghosts(ions.z, 0.0)
         n_ext_i = lay_i.n_ext
-        # (h_ii is ions.h itself when the ions have no ghosts: the ion-ion solve then writes it)
+        # (h_ii is ions.h itself when the ions have no ghosts, and a view of its buffer when
+        # they fit in its padding: the ion-ion solve then writes ions.h)
         zi, h_ii = lay_i.extended((ions.z, ions.h), (POSITION, SCALAR), work.many(("zi", "h_ii"), n_ext_i))
         real_i = slice(lay_i.first, lay_i.last)
 
         # -- smoothing lengths (fixed neighbour number) ------------------------------------
         _solve_h(zi, zi, lay_i.first, lay_i.last, h_ii, prm, "ions among ions", work,
                  work.get("start_ii", n_ext_i, np.int64))
-        if not lay_i.is_identity:
+        if not lay_i.is_identity:      # the solved h to the real ions and to the ghosts
             ions.h[:] = h_ii[real_i]
-            lay_i.fill((ions.h,), (SCALAR,), (h_ii,))
+            lay_i.fill_ghosts((h_ii,), (SCALAR,))
         start_in = work.get("start_in", ni, np.int64)     # also for the neutrals at the ions
         _solve_h(ions.z, zn, 0, ni, ions.h_x, prm, "ions among neutrals", work, start_in)
         _solve_h(neutrals.z, zi, 0, neutrals.n, neutrals.h_x, prm, "neutrals among ions", work,
