@@ -35,6 +35,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
+from .. import vecmath
 from ..kernels import (FASTMATH, NORM_1D, SUPPORT, h_terms_from_moments, m4_dshape_masked, m4_h_moments,
                        m4_h_moments_masked)
 from ..neighbours import offsets_cover
@@ -316,7 +317,6 @@ def density_h_kernel(z, m, v, first, last, eta, tol, max_iter, h, rho, omega, di
     convergence); returns the number of particles that failed.
     """
     accept = 0.5 * tol ** (1.0 / 3.0)
-    n = z.shape[0]
     n_chunks = (last - first + SWEEP_CHUNK - 1) // SWEEP_CHUNK
     # (np.empty and explicit loops: np.zeros and .sum() would be parallel regions of their own)
     failed = np.empty(max(n_chunks, 1), dtype=np.int64)
@@ -529,7 +529,7 @@ def force_kernel(z, v, m, h, hinv, rho, c, alpha, p_force_term, p_gas_term, righ
                       left_reach, beta_over_alpha, eps, first, i0, i1, lo, hi, acc, dudt, mu_max)
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=True, fastmath=vecmath.CALLER_FASTMATH)
 def viscosity_switch_kernel(alpha, divv, divv_old, h, c, dt, have_history,
                             scheme, alpha_max, alpha_min, decay):
     """Advance per-particle viscosity ``alpha`` over ``dt``.
@@ -547,7 +547,7 @@ def viscosity_switch_kernel(alpha, divv, divv_old, h, c, dt, have_history,
             src = max(-divv[i], 0.0)
             rate = inv_tau + src
             eq = (alpha_min * inv_tau + src * alpha_max) / rate if rate > 0.0 else alpha[i]
-            a = eq + (alpha[i] - eq) * np.exp(-rate * dt)
+            a = eq + (alpha[i] - eq) * vecmath.exp(-rate * dt)
         else:
             a_src = 0.0
             if have_history and dt > 0.0:
@@ -560,7 +560,7 @@ def viscosity_switch_kernel(alpha, divv, divv_old, h, c, dt, have_history,
             if alpha[i] < loc:
                 a = loc
             else:
-                a = loc + (alpha[i] - loc) * np.exp(-dt * inv_tau)
+                a = loc + (alpha[i] - loc) * vecmath.exp(-dt * inv_tau)
         if a < alpha_min:
             a = alpha_min
         if a > alpha_max:
