@@ -151,3 +151,11 @@ def largest(arrays) -> float:
             return np.nan
         best = max(best, per_chunk[g])
     return best
+
+
+@njit(cache=True, parallel=True)
+def add_into(out, a, b) -> None:
+    """``out[i] = a[i] + b[i]`` in parallel (``out`` may be ``a``): ``np.add`` runs on one
+    thread, 30-55 us at 5e4 elements."""
+    for i in prange(out.shape[0]):
+        out[i] = a[i] + b[i]

@@ -165,6 +165,23 @@ class GhostLayout:
         self.fill(reals, parity, outs)
         return tuple(outs)
 
+    def output(self, real, scratch) -> np.ndarray:
+        """An extended array for a kernel to write the real particles' values into (slots
+        ``[first, last)``): ``real`` itself without ghosts, a view of its padded buffer where
+        there is room (:func:`slabsph.arrays.padded_view`), else ``scratch``. Follow the
+        kernel with :meth:`collect`."""
+        if self.is_identity:
+            return real
+        view = padded_view(real, self.n_left, self.n_right)
+        return scratch if view is None else view
+
+    def collect(self, ext, real) -> None:
+        """The real slots of ``ext`` (from :meth:`output`) into ``real``, unless they are
+        ``real`` already."""
+        inner = ext[self.first:self.last]
+        if inner.ctypes.data != real.ctypes.data:
+            real[:] = inner
+
     def _extend_one(self, real, parity) -> np.ndarray:
         real = np.ascontiguousarray(real, dtype=np.float64)
         if self.n_left == 0 and self.n_right == 0:

@@ -117,7 +117,8 @@ def support_reach(z, h, right_reach, left_reach):
 
     A parallel scan: each chunk scans its own particles, a short serial pass carries the
     extrema of the chunks before (after) each chunk, and a second parallel pass applies them
-    (maxima and minima are exact, so the result is that of one serial scan)."""
+    where they change anything (maxima and minima are exact, so the result is that of one
+    serial scan)."""
     n = z.shape[0]
     n_chunks = (n + _SCAN_CHUNK - 1) // _SCAN_CHUNK
     for ch in prange(n_chunks):
@@ -142,9 +143,21 @@ def support_reach(z, h, right_reach, left_reach):
         from_right[ch] = run
         run = min(run, left_reach[ch * _SCAN_CHUNK])
     for ch in prange(n_chunks):
-        for j in range(ch * _SCAN_CHUNK, min((ch + 1) * _SCAN_CHUNK, n)):
-            right_reach[j] = max(right_reach[j], from_left[ch])
-            left_reach[j] = min(left_reach[j], from_right[ch])
+        # Within a chunk both reaches are non-decreasing, so the carried extrema replace a
+        # prefix of right_reach and a suffix of left_reach: those of the particles that
+        # reach less far than a neighbouring chunk's do, usually a few
+        lo = ch * _SCAN_CHUNK
+        hi = min(lo + _SCAN_CHUNK, n)
+        carry = from_left[ch]
+        j = lo
+        while j < hi and right_reach[j] < carry:
+            right_reach[j] = carry
+            j += 1
+        carry = from_right[ch]
+        j = hi - 1
+        while j >= lo and left_reach[j] > carry:
+            left_reach[j] = carry
+            j -= 1
 
 
 @njit(cache=True)

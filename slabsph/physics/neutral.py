@@ -89,13 +89,13 @@ class NeutralHydro:
         extra = coupling(ps, self.layout) if coupling is not None else None
         self.forces(ps)
         if extra is not None:
-            ps.acc += extra
+            arrays.add_into(ps.acc, ps.acc, extra)
         if self.boundary.kind == "extrapolate":
             self.extrapolate_boundary_rates(ps)
         if self.G > 0.0:
             gravity.slab_gravity(ps.z, ps.m, self.G, self.boundary.periodic, self.boundary.length,
                                  ps.grav)
-            ps.acc += ps.grav
+            arrays.add_into(ps.acc, ps.acc, ps.grav)
         else:
             ps.grav[:] = 0.0
         if self.cooling is not None:

@@ -150,7 +150,7 @@ class TwoFluid:
         _solve_h(zi, zi, lay_i.first, lay_i.last, h_ii, prm, "ions among ions", work,
                  work.get("start_ii", n_ext_i, np.int64))
         if not lay_i.is_identity:      # the solved h to the real ions and to the ghosts
-            ions.h[:] = h_ii[real_i]
+            lay_i.collect(h_ii, ions.h)
             lay_i.fill_ghosts((h_ii,), (SCALAR,))
         start_in = work.get("start_in", ni, np.int64)     # also for the neutrals at the ions
         _solve_h(ions.z, zn, 0, ni, ions.h_x, prm, "ions among neutrals", work, start_in)
@@ -193,9 +193,9 @@ class TwoFluid:
                                        prm.induction == "flux" or initial, ions.m, ions.B)
         lo_ii, hi_ii = _ranges(zi, h_ii, zi, h_ii, work, "ion_ion")
         (m_i,) = lay_i.extended((ions.m,), (SCALAR,), (work.get("m_i", n_ext_i),))
-        rho_sum = work.get("rho_sum", n_ext_i)
+        rho_sum = lay_i.output(ions.rho_sum, work.get("rho_sum", n_ext_i))
         ambipolar.gather_sum(zi, h_ii, lay_i.first, lay_i.last, m_i, lo_ii, hi_ii, rho_sum)
-        ions.rho_sum[:] = rho_sum[real_i]
+        lay_i.collect(rho_sum, ions.rho_sum)
 
         # -- drift velocity (eq. 10 / eq. 7), ion velocity (eq. 13), induction (eq. 14) ----
         rho_i_e, B_e, c_e = lay_i.extended((ions.rho_i, ions.B, ions.c), (SCALAR, SCALAR, SCALAR),
@@ -231,14 +231,14 @@ class TwoFluid:
             extrapolate_ion_bands(neutrals.z, neutrals.m, ions.z, n_lo, n_hi,
                                   work.get("sigma_n", neutrals.n), work.get("sigma_i", ni),
                                   ions.v_d)
-        np.add(ions.v_n, ions.v_d, out=ions.v)
+        arrays.add_into(ions.v, ions.v_n, ions.v_d)
         if induction is not None:
             v_ind = {"ion": ions.v, "neutral": ions.v_n, "drift": ions.v_d}[induction]
             (v_ind_e,) = lay_i.extended((v_ind,), (VECTOR,), (work.get("v_ind", n_ext_i),))
-            dbdt = work.get("dbdt", n_ext_i)
+            dbdt = lay_i.output(ions.dBdt, work.get("dbdt", n_ext_i))
             ambipolar.induction_kernel(zi, hinv_ii, vol_i, B_e, v_ind_e, lo_ii, hi_ii, lay_i.first,
                                        lay_i.last, prm.gradient_correction, dbdt)
-            ions.dBdt[:] = dbdt[real_i]
+            lay_i.collect(dbdt, ions.dBdt)
         return lay_i
 
     def neutral_coupling(self, neutrals, ions, ion_layout) -> None:

@@ -66,3 +66,29 @@ def test_extended_views_equal_extended_copies(kind):
     for name, g, w, real in zip(("z", "v", "h"), got, want, padded):
         assert np.shares_memory(g, real), f"{name}: a copy, not a view"
         assert np.array_equal(g, w), f"{name}: view and copy differ"
+
+
+def test_output_arrays_write_the_real_particles():
+    """``GhostLayout.output`` + ``collect``: a kernel writing the real slots of the extended
+    array leaves the values in the real array, through a view of its padded buffer, through
+    a scratch copy (no padding), and directly without ghosts."""
+    from slabsph.arrays import add_into, copy
+    from slabsph.boundary import Boundary
+
+    rng = np.random.default_rng(3)
+    z = np.sort(rng.uniform(0.0, 1.0, 200))
+    want = rng.normal(size=200)
+    for lay in (Boundary("periodic", 0.0, 1.0).ghosts(z, 0.05), Boundary("periodic", 0.0, 1.0).ghosts(z, 0.0)):
+        for real, how in ((copy(np.zeros(200)), "padded"), (np.zeros(200), "plain")):
+            scratch = np.full(lay.n_ext, np.nan)
+            ext = lay.output(real, scratch)
+            if lay.is_identity:
+                assert ext is real
+            else:
+                assert (ext is scratch) == (how == "plain"), f"{how}: wrong output array"
+            ext[lay.first:lay.last] = want                    # the kernel
+            lay.collect(ext, real)
+            assert np.array_equal(real, want), f"{how}, {lay.n_ext - lay.n} ghosts: values lost"
+    out = np.empty(5)
+    add_into(out, np.arange(5.0), np.full(5, 0.5))
+    assert np.array_equal(out, np.arange(5.0) + 0.5)
