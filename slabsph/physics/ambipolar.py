@@ -46,19 +46,14 @@ def _w_sym_masked(r, hinv_1, hinv_2):
                             + (0.25 * a2 * a2 * a2 - b2 * b2 * b2) * hinv_2)
 
 
-#: Sources on either side of an ion summed by the vectorised pass of
-#: :func:`neutrals_at_targets` (the supports hold about 2.4 neutral spacings).
-TARGET_WINDOW = 3
+#: Sources on either side of an ion summed by the window pass of :func:`neutrals_at_targets`
+#: (the supports hold about 2.4 neutral spacings): ``s - 4 .. s + 3`` around its first source
+#: at or right of it, ``s``. Eight sources fill one AVX-512 vector: the loop over them
+#: vectorises (24 -> 13 ns per ion), where the loop over the ions cannot, their sources'
+#: loads being gathers, which LLVM does not emit for this CPU (AMD Zen).
+TARGET_WINDOW = 4
 #: Targets per parallel chunk of :func:`neutrals_at_targets`.
 _TARGET_CHUNK = 256
-
-
-@njit(cache=True, inline="always", fastmath=FASTMATH)
-def _neutral_sums(zt_, hinv_t, s, zs, hinv_s, m, vol, v, c):
-    """Source ``s``'s terms of the sums of :func:`neutrals_at_targets` (masked kernel)."""
-    w = _w_sym_masked(abs(zt_ - zs[s]), hinv_t, hinv_s[s])
-    wv = vol[s] * w
-    return m[s] * w, wv * v[s], wv * c[s], wv
 
 
 @njit(cache=True, inline="always", fastmath=FASTMATH)
@@ -68,26 +63,31 @@ def _store_neutral_state(t, rho_t, num_v, num_c, den, rho_out, v_out, c_out):
     c_out[t] = num_c / den if den > 0.0 else np.nan
 
 
-@njit(cache=True, inline="always", fastmath=FASTMATH)
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy")
 def _neutral_window_pass(zt, ht, t0, t1, zs, hinv_s, m, vol, v, c, start, rho_out, v_out,
                          c_out):
-    """The sums of :func:`neutrals_at_targets` over the fixed window of the sources
-    ``s - 3 .. s + 2`` around each target's first source at or right of it
-    (``s = start[t]``; :data:`TARGET_WINDOW`); vectorises."""
+    """The sums of :func:`neutrals_at_targets` over the fixed window of the
+    ``2 TARGET_WINDOW`` sources ``s - 4 .. s + 3`` around each target's first source at or
+    right of it (``s = start[t]``), with the masked kernel (sources outside the supports
+    add zero). Not inlined, and with NumPy's error model (no division check): either would
+    keep LLVM from vectorising the loop over the sources."""
     for t in range(t0, t1):
-        tu = np.uintp(t)
-        zt_ = zt[tu]
-        hinv_t = 1.0 / ht[tu]
-        s0 = np.uintp(start[tu] - TARGET_WINDOW)
-        rho_t, num_v, num_c, den = _neutral_sums(zt_, hinv_t, s0, zs, hinv_s, m, vol, v, c)
-        for d in (1, 2, 3, 4, 5):       # unrolled: 2 TARGET_WINDOW = 6 sources in all
-            r, nv, nc, dn = _neutral_sums(zt_, hinv_t, s0 + np.uintp(d), zs, hinv_s, m, vol,
-                                          v, c)
-            rho_t += r
-            num_v += nv
-            num_c += nc
-            den += dn
-        _store_neutral_state(tu, rho_t, num_v, num_c, den, rho_out, v_out, c_out)
+        zt_ = zt[t]
+        hinv_t = 1.0 / ht[t]
+        s0 = np.uintp(start[t] - TARGET_WINDOW)
+        rho_t = 0.0
+        num_v = 0.0
+        num_c = 0.0
+        den = 0.0
+        for d in range(2 * TARGET_WINDOW):
+            s = s0 + np.uintp(d)
+            w = _w_sym_masked(abs(zt_ - zs[s]), hinv_t, hinv_s[s])
+            rho_t += m[s] * w
+            wv = vol[s] * w
+            den += wv
+            num_v += wv * v[s]
+            num_c += wv * c[s]
+        _store_neutral_state(t, rho_t, num_v, num_c, den, rho_out, v_out, c_out)
 
 
 @njit(cache=True, fastmath=FASTMATH)
@@ -121,11 +121,11 @@ def neutrals_at_targets(zt, ht, first, last, zs, hs, hinv_s, m, vol, v, c, start
     ``hinv_s`` are the sources' ``1 / h``. Targets without sources get NaN.
 
     ``start[t]`` is each target's first source at or right of it (as the number-density
-    solve of the targets among the sources leaves it). Where a window of
+    solve of the targets among the sources leaves it). Where a window of 3 or
     :data:`TARGET_WINDOW` sources on either side holds every pair of the targets of a
     chunk, or of all but a few at one end (:func:`slabsph.neighbours.window_run`, with the
     sources' reaches, which go into ``right_reach``, ``left_reach``), the sums run over
-    that fixed window, which vectorises; the other targets find their pair ranges (into
+    that fixed window (vectorised over its sources); the other targets find their pair ranges (into
     ``lo``, ``hi``) and sum them.
     """
     support_reach(zs, hs, right_reach, left_reach)
@@ -133,8 +133,9 @@ def neutrals_at_targets(zt, ht, first, last, zs, hs, hinv_s, m, vol, v, c, start
     for ch in prange(n_chunks):
         t0 = first + ch * _TARGET_CHUNK
         t1 = min(t0 + _TARGET_CHUNK, last)
+        # (a width of 3 implies 4 but where the sources end; either fits the 8-source pass)
         p0, p1, _ = window_run(zt, ht, zs, right_reach, left_reach, start, t0, t1,
-                               TARGET_WINDOW, TARGET_WINDOW)
+                               TARGET_WINDOW - 1, TARGET_WINDOW)
         _neutral_window_pass(zt, ht, p0, p1, zs, hinv_s, m, vol, v, c, start, rho_out, v_out,
                              c_out)
         for r0, r1 in ((t0, p0), (p1, t1)):       # the targets outside the window's run

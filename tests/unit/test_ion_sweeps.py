@@ -161,7 +161,7 @@ def test_neutrals_at_targets_against_all_pairs(clustered):
     of the symmetrised kernel: on jittered lattices of the same spacing the chunks take the
     fixed-window pass (checked), and a 3x denser stretch sends some chunks through the
     searched pair ranges."""
-    from slabsph.neighbours import pair_window_covers, support_reach
+    from slabsph.neighbours import support_reach, window_run
     from slabsph.physics.ambipolar import TARGET_WINDOW, _TARGET_CHUNK
 
     rng = np.random.default_rng(17 + clustered)
@@ -181,9 +181,9 @@ def test_neutrals_at_targets_against_all_pairs(clustered):
     _check_neutrals_at_targets(zt, ht, zs, hs, m, rho, v, c, start, f"clustered={clustered}")
     right, left = np.empty(ns), np.empty(ns)
     support_reach(zs, hs, right, left)
-    fits = [pair_window_covers(zt, ht, zs, right, left, start, t0,
-                               min(t0 + _TARGET_CHUNK, zt.size), TARGET_WINDOW)
-            for t0 in range(0, zt.size, _TARGET_CHUNK)]
+    chunks = [(t0, min(t0 + _TARGET_CHUNK, zt.size)) for t0 in range(0, zt.size, _TARGET_CHUNK)]
+    fits = [window_run(zt, ht, zs, right, left, start, t0, t1, TARGET_WINDOW - 1,
+                       TARGET_WINDOW)[:2] == (t0, t1) for t0, t1 in chunks]
     # every chunk on the regular lattice; around the denser stretch some chunks but not all
     assert (any(fits) and not all(fits)) if clustered else all(fits), fits
 
@@ -208,7 +208,28 @@ def test_neutrals_at_targets_at_free_ends_against_all_pairs():
     right, left = np.empty(ns), np.empty(ns)
     support_reach(zs, hs, right, left)
     first, last = (window_run(zt, ht, zs, right, left, start, t0, t0 + _TARGET_CHUNK,
-                              TARGET_WINDOW, TARGET_WINDOW)
+                              TARGET_WINDOW - 1, TARGET_WINDOW)
                    for t0 in (0, zt.size - _TARGET_CHUNK))
     assert first[2] > 0 and 0 < first[0] and first[1] == _TARGET_CHUNK, f"first chunk's run {first}"
     assert last[2] > 0 and last[1] < zt.size, f"last chunk's run {last}"
+
+
+def test_neutral_window_pass_vectorises():
+    """The window pass of the neutral state at the ions is written so that LLVM vectorises
+    its loop over the 8 sources (the reason for its form): compiled afresh with the same
+    options, its IR holds vectors of doubles."""
+    import re
+
+    from numba import njit
+
+    from slabsph.physics.ambipolar import _neutral_window_pass
+
+    options = {k: v for k, v in _neutral_window_pass.targetoptions.items() if k not in ("cache", "nopython")}
+    fresh = njit(**options)(_neutral_window_pass.py_func)
+    n = 64
+    x = np.linspace(0.0, 1.0, n)
+    start = np.clip(np.arange(n), 4, n - 4)
+    out = [np.empty(n) for _ in range(3)]
+    fresh(x, x, 8, n - 8, x, x, x, x, x, x, start, *out)
+    vectors = set(re.findall(r"<\d+ x double>", "".join(fresh.inspect_llvm().values())))
+    assert vectors, "the window pass no longer vectorises"
