@@ -139,18 +139,20 @@ def largest(arrays) -> float:
             k += 1
         a = arrays[k]
         lo = (g - first_chunk[k]) * _SCAN_CHUNK
-        b = -np.inf
-        nan = False
-        for i in range(lo, min(lo + _SCAN_CHUNK, a.shape[0])):
-            nan |= np.isnan(a[i])
-            b = max(b, a[i])
-        per_chunk[g] = np.nan if nan else b
-    best = -np.inf
-    for g in range(n_chunks):
-        if np.isnan(per_chunk[g]):
-            return np.nan
-        best = max(best, per_chunk[g])
-    return best
+        per_chunk[g] = range_max(a, lo, min(lo + _SCAN_CHUNK, a.shape[0]))
+    return range_max(per_chunk, 0, n_chunks)
+
+
+@njit(cache=True, inline="always")
+def range_max(a, lo, hi) -> float:
+    """The largest of ``a[lo:hi]`` (``-inf`` if empty, NaN if any is NaN, as ``np.max``):
+    the serial part of :func:`largest`, for kernels that find a maximum chunk by chunk."""
+    b = -np.inf
+    nan = False
+    for i in range(lo, hi):
+        nan |= np.isnan(a[i])
+        b = max(b, a[i])
+    return np.nan if nan else b
 
 
 @njit(cache=True, parallel=True)

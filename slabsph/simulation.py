@@ -178,6 +178,8 @@ class Simulation:
         """Radiated, cosmic-ray and ambipolar heating power per unit area."""
         ps = self.neutrals
         if self.cooling is None:
+            if self.twofluid is None:          # (heat_ad comes from the ions only)
+                return 0.0, 0.0, 0.0
             return 0.0, 0.0, mass_weighted_sums(ps.m, ps.heat_ad, ps.heat_ad, ps.heat_ad)[0]
         return mass_weighted_sums(ps.m, ps.cool, ps.heat_cr, ps.heat_ad)
 

@@ -36,6 +36,7 @@ import numpy as np
 from numba import njit, prange
 
 from .. import vecmath
+from ..arrays import range_max
 from ..kernels import (FASTMATH, NORM_1D, SUPPORT, h_terms_from_moments, m4_dshape_masked, m4_h_moments,
                        m4_h_moments_masked)
 from ..neighbours import offsets_cover
@@ -314,12 +315,14 @@ def density_h_kernel(z, m, v, first, last, eta, tol, max_iter, h, rho, omega, di
     number of offsets with the masked kernel (:func:`_solve_offsets`); only the particles
     they leave unconverged, those at the ends of the array and those of wider chunks walk
     one by one (:func:`_solve_walk`). ``n_iter`` counts the passes and walks (-1: no
-    convergence); returns the number of particles that failed.
+    convergence). Returns the number of particles that failed and the largest ``h`` (NaN
+    if any is NaN; found chunk by chunk, while the chunk's ``h`` are in cache).
     """
     accept = 0.5 * tol ** (1.0 / 3.0)
     n_chunks = (last - first + SWEEP_CHUNK - 1) // SWEEP_CHUNK
     # (np.empty and explicit loops: np.zeros and .sum() would be parallel regions of their own)
     failed = np.empty(max(n_chunks, 1), dtype=np.int64)
+    h_max = np.empty(max(n_chunks, 1))
     for ch in prange(n_chunks):
         i0 = first + ch * SWEEP_CHUNK
         i1 = min(i0 + SWEEP_CHUNK, last)
@@ -342,10 +345,11 @@ def density_h_kernel(z, m, v, first, last, eta, tol, max_iter, h, rho, omega, di
                 break
         failed[ch] = _solve_walks(z, m, v, first, i0, i1, eta, accept, max_iter, h, rho, omega,
                                   divv, n_iter)
+        h_max[ch] = range_max(h, i0 - first, i1 - first)
     total = 0
     for ch in range(n_chunks):
         total += failed[ch]
-    return total
+    return total, range_max(h_max, 0, n_chunks)
 
 
 @njit(cache=True, parallel=True)

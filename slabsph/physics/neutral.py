@@ -76,6 +76,7 @@ class NeutralHydro:
         self.cooling = cooling
         self.layout = None
         self._extended_zvm = None
+        self._zero_B = None                # the B array last zeroed (nothing else writes it)
         self._work = arrays.WorkBuffers()
 
     def evaluate(self, ps, coupling=None) -> None:
@@ -85,7 +86,7 @@ class NeutralHydro:
         acceleration (the ion-neutral drag) added before the boundary extrapolation.
         """
         self.boundary.wrap(ps.z)
-        self.density(ps)
+        self.density(ps, with_h_x=coupling is not None)
         extra = coupling(ps, self.layout) if coupling is not None else None
         self.forces(ps)
         if extra is not None:
@@ -110,10 +111,12 @@ class NeutralHydro:
                            ps.dudt)
 
     # -- density -------------------------------------------------------------------
-    def density(self, ps) -> None:
-        """Summation density and h of every particle, plus grad-h factor and div v."""
+    def density(self, ps, with_h_x: bool = True) -> None:
+        """Summation density and h of every particle, plus grad-h factor and div v. The
+        ghost layer covers the supports of ``h`` and, ``with_h_x`` (the ions' sums use this
+        layout), of ``h_x``."""
         ps.sort_by_position()
-        width = 1.25 * SUPPORT * arrays.largest((ps.h, ps.h_x))
+        width = 1.25 * SUPPORT * arrays.largest((ps.h, ps.h_x) if with_h_x else (ps.h,))
         prm = self.params
         for _attempt in range(8):
             if self.boundary.has_ghosts and width >= self.boundary.length:
@@ -125,10 +128,9 @@ class NeutralHydro:
             n_ext = lay.n_ext
             z, v, m = lay.extended((ps.z, ps.v, ps.m), (POSITION, VECTOR, SCALAR),
                                    self._work.many(("z", "v", "m"), n_ext))
-            failed = hydro.density_h_kernel(z, m, v, lay.first, lay.last, prm.eta, prm.h_tol,
-                                            prm.h_max_iter, ps.h, ps.rho, ps.omega, ps.divv,
-                                            ps.h_iter)
-            h_max = arrays.largest((ps.h,))
+            failed, h_max = hydro.density_h_kernel(z, m, v, lay.first, lay.last, prm.eta,
+                                                   prm.h_tol, prm.h_max_iter, ps.h, ps.rho,
+                                                   ps.omega, ps.divv, ps.h_iter)
             if SUPPORT * h_max < width:
                 break
             width = 1.25 * SUPPORT * h_max
@@ -144,8 +146,9 @@ class NeutralHydro:
         self.eos.pressure_and_sound_speed(ps.rho, ps.u, ps.p, ps.c)
         if self.ideal_mhd:
             np.multiply(ps.b_per_rho, ps.rho, out=ps.B)
-        else:
+        elif ps.B is not self._zero_B:     # no field: zeroed once per array, not every step
             ps.B[:] = 0.0
+            self._zero_B = ps.B
 
     # -- forces --------------------------------------------------------------------
     def forces(self, ps) -> None:

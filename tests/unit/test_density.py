@@ -71,7 +71,8 @@ def _solve_random_set(n, seed=5):
     for k in (SWEEP_CHUNK + 3, 3 * SWEEP_CHUNK - 1):
         h[k] *= 30.0
     guess = h.copy()
-    failed = density_h_kernel(z, m, v, GHOSTS, n - GHOSTS, 1.2, 1e-8, 60, h, *out, n_iter)
+    failed, h_max = density_h_kernel(z, m, v, GHOSTS, n - GHOSTS, 1.2, 1e-8, 60, h, *out, n_iter)
+    assert h_max == np.max(h), f"returned h_max {h_max!r}, np.max(h) {np.max(h)!r}"
     return z, m, v, guess, h, out, n_iter, failed
 
 
