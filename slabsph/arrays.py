@@ -40,7 +40,20 @@ def empty(n: int, dtype=np.float64) -> np.ndarray:
     target = (next(_slots) * _STAGGER_LINES * _LINE) % _PAGE
     shift = ((target - raw.ctypes.data - pad * dtype.itemsize) % _PAGE) // dtype.itemsize
     _padded_buffers[id(raw)] = raw
-    return raw[shift + pad:shift + pad + int(n)]
+    out = raw[shift + pad:shift + pad + int(n)]
+    _remember_offset(out, shift + pad)
+    return out
+
+
+#: The offset of every array :func:`empty` returned in its buffer, by id (with a weak
+#: reference that tells a live array from a later one with the same id): ``a.ctypes.data``
+#: costs some 2.5 us a call, and :func:`padded_view` runs seven times a hydro step.
+_offsets: "dict[int, tuple[weakref.ref, int]]" = {}
+
+
+def _remember_offset(a: np.ndarray, offset: int) -> None:
+    key = id(a)
+    _offsets[key] = (weakref.ref(a, lambda _ref, key=key: _offsets.pop(key, None)), offset)
 
 
 def padded_view(a: np.ndarray, n_before: int, n_after: int):
@@ -49,9 +62,13 @@ def padded_view(a: np.ndarray, n_before: int, n_after: int):
     array or its buffer has too little room. Writing the extra elements leaves ``a`` as it
     is: they are the padding of its own buffer."""
     base = a.base
-    if base is None or _padded_buffers.get(id(base)) is not base or a.ndim != 1:
+    known = _offsets.get(id(a))
+    if known is not None and known[0]() is a:       # made by empty(): base is its buffer
+        offset = known[1]
+    elif base is None or _padded_buffers.get(id(base)) is not base or a.ndim != 1:
         return None
-    offset = (a.ctypes.data - base.ctypes.data) // a.itemsize
+    else:                                           # a view of such an array
+        offset = (a.ctypes.data - base.ctypes.data) // a.itemsize
     if offset < n_before or offset + a.shape[0] + n_after > base.shape[0]:
         return None
     return base[offset - n_before:offset + a.shape[0] + n_after]

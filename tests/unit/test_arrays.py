@@ -43,6 +43,8 @@ def test_padded_view_writes_only_the_padding():
     assert padded_view(a, GHOST_PAD, GHOST_PAD) is not None, "GHOST_PAD on either side"
     assert padded_view(a, 10**6, 0) is None, "more ghosts than the buffer has room for"
     assert padded_view(np.arange(100.0)[10:20], 1, 1) is None, "not a padded buffer"
+    inner = a[10:20]                     # a view of an array of empty(): its own offset
+    assert np.array_equal(padded_view(inner, 3, 2), np.arange(7.0, 22.0)), "offset of a view"
 
 
 @pytest.mark.parametrize("kind", ["periodic", "reflect"])
