@@ -144,7 +144,7 @@ class GhostLayout:
         """Fill the ghost slots of extended arrays whose real slots ``[first, last)`` already
         hold the values (written there directly by a kernel)."""
         if not self.is_identity:
-            fill_ghost_slots(tuple(exts), np.asarray(parity, dtype=np.int64), self.n_left, self.n,
+            fill_ghost_slots(tuple(exts), tuple(parity), self.n_left, self.n,
                              self.n_right, self.mirror, self.zmin, self.zmax)
 
     def extended(self, reals, parity, outs) -> tuple[np.ndarray, ...]:

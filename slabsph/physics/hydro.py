@@ -353,12 +353,13 @@ def density_h_kernel(z, m, v, first, last, eta, tol, max_iter, h, rho, omega, di
 
 
 @njit(cache=True, parallel=True)
-def pressure_terms(p, B, omega, rho, h, p_ext, p_force_term, p_gas_term, hinv):
+def pressure_terms(p, B, with_field, omega, rho, h, p_ext, p_force_term, p_gas_term, hinv):
     """``(p + B^2/2 - P_ext) / (Omega rho^2)`` (momentum, eq. 12), ``p / (Omega rho^2)``
-    (first law) and ``1 / h`` of every particle."""
+    (first law) and ``1 / h`` of every particle; ``B`` is read only ``with_field``."""
     for i in prange(p.shape[0]):
         inv = 1.0 / (omega[i] * rho[i] * rho[i])
-        p_force_term[i] = (p[i] + 0.5 * B[i] * B[i] - p_ext) * inv
+        p_mag = 0.5 * B[i] * B[i] if with_field else 0.0
+        p_force_term[i] = (p[i] + p_mag - p_ext) * inv
         p_gas_term[i] = p[i] * inv
         hinv[i] = 1.0 / h[i]
 

@@ -161,8 +161,8 @@ class NeutralHydro:
         # the pressure terms go straight into the real slots of their extended arrays
         p_force, p_gas, hinv = self._work.many(("p_force_ext", "p_gas_ext", "hinv_ext"), n_ext)
         real = slice(lay.first, lay.last)
-        hydro.pressure_terms(ps.p, ps.B, ps.omega, ps.rho, ps.h, self.p_ext, p_force[real],
-                             p_gas[real], hinv[real])
+        hydro.pressure_terms(ps.p, ps.B, self.ideal_mhd, ps.omega, ps.rho, ps.h, self.p_ext,
+                             p_force[real], p_gas[real], hinv[real])
         lay.fill_ghosts((p_force, p_gas, hinv), (SCALAR,) * 3)
         h, rho, c, alpha = lay.extended((ps.h, ps.rho, ps.c, ps.alpha), (SCALAR,) * 4,
                                         self._work.many(("h_ext", "rho_ext", "c_ext", "alpha_ext"), n_ext))
