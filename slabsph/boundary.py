@@ -177,10 +177,11 @@ class GhostLayout:
 
     def collect(self, ext, real) -> None:
         """The real slots of ``ext`` (from :meth:`output`) into ``real``, unless they are
-        ``real`` already."""
-        inner = ext[self.first:self.last]
-        if inner.ctypes.data != real.ctypes.data:
-            real[:] = inner
+        ``real`` already: ``real`` itself, or a view of its buffer (which :meth:`output`
+        makes only with ``real`` in the real slots)."""
+        if ext is real or (real.base is not None and ext.base is real.base):
+            return
+        real[:] = ext[self.first:self.last]
 
     def _extend_one(self, real, parity) -> np.ndarray:
         real = np.ascontiguousarray(real, dtype=np.float64)
