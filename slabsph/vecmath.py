@@ -7,8 +7,9 @@ loop that calls them vectorises like any other (about 1.5 ns per call on this ma
 AVX-512, memory included).
 
 Accuracy, checked in ``tests/unit/test_vecmath.py`` against NumPy over the whole double
-range: ``exp`` within 1 ulp, ``log`` within 2 ulp, ``log10`` within 4; ``inf``, ``nan``, zero, negative and
-subnormal arguments give what NumPy gives (subnormal results of ``exp`` to 1e-12 relative).
+range: ``exp`` within 1 ulp, ``log`` within 2 ulp, ``log10`` within 4; ``inf``, ``nan``,
+zero, negative and subnormal arguments give what NumPy gives (subnormal results of ``exp``
+to 1e-12 relative).
 
 Method (Cody & Waite reduction, as in Cephes and fdlibm):
 

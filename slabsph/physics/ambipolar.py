@@ -69,8 +69,8 @@ def _neutral_window_pass(zt, ht, t0, t1, zs, hinv_s, m, vol, v, c, start, rho_ou
     """The sums of :func:`neutrals_at_targets` over the fixed window of the
     ``2 TARGET_WINDOW`` sources ``s - 4 .. s + 3`` around each target's first source at or
     right of it (``s = start[t]``), with the masked kernel (sources outside the supports
-    add zero). Not inlined, and with NumPy's error model (no division check): either would
-    keep LLVM from vectorising the loop over the sources."""
+    add zero). Not inlined (inlined into the parallel kernel, the loop did not vectorise),
+    and with NumPy's error model (no zero-division check in the loop)."""
     for t in range(t0, t1):
         zt_ = zt[t]
         hinv_t = 1.0 / ht[t]
@@ -125,8 +125,8 @@ def neutrals_at_targets(zt, ht, first, last, zs, hs, hinv_s, m, vol, v, c, start
     :data:`TARGET_WINDOW` sources on either side holds every pair of the targets of a
     chunk, or of all but a few at one end (:func:`slabsph.neighbours.window_run`, with the
     sources' reaches, which go into ``right_reach``, ``left_reach``), the sums run over
-    that fixed window (vectorised over its sources); the other targets find their pair ranges (into
-    ``lo``, ``hi``) and sum them.
+    that fixed window (vectorised over its sources); the other targets find their pair
+    ranges (into ``lo``, ``hi``) and sum them.
     """
     support_reach(zs, hs, right_reach, left_reach)
     n_chunks = (last - first + _TARGET_CHUNK - 1) // _TARGET_CHUNK

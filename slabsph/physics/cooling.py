@@ -70,12 +70,13 @@ class CoolingModel:
 def cooling_kernel(rho, T, a0, a1, a2, b0, b1, b2, rho_ref, T_ref, out, beta_out):
     """``Lambda(rho) (T / T_ref)^beta(rho)`` of every particle (eqs. 21, 29, 30), and ``beta``."""
     # as one exponential: ln Lambda + beta ln(T / T_ref), three transcendentals instead of
-    # five, and those of vecmath, which vectorise (17 -> 4 ns per particle)
+    # five, and those of vecmath, which vectorise (17 -> 5 ns per particle)
     for i in prange(rho.shape[0]):
         x = vecmath.log10(rho[i] / rho_ref)
         beta = b0 + b1 * x + b2 * x * x
         beta_out[i] = beta
-        out[i] = vecmath.exp(_LN10 * (a0 + a1 * x + a2 * x * x) + beta * vecmath.log(T[i] / T_ref))
+        ln_cooling = _LN10 * (a0 + a1 * x + a2 * x * x) + beta * vecmath.log(T[i] / T_ref)
+        out[i] = vecmath.exp(ln_cooling)
 
 
 @njit(cache=True, parallel=True)

@@ -80,7 +80,8 @@ def test_output_arrays_write_the_real_particles():
     rng = np.random.default_rng(3)
     z = np.sort(rng.uniform(0.0, 1.0, 200))
     want = rng.normal(size=200)
-    for lay in (Boundary("periodic", 0.0, 1.0).ghosts(z, 0.05), Boundary("periodic", 0.0, 1.0).ghosts(z, 0.0)):
+    box = Boundary("periodic", 0.0, 1.0)
+    for lay in (box.ghosts(z, 0.05), box.ghosts(z, 0.0)):
         for real, how in ((copy(np.zeros(200)), "padded"), (np.zeros(200), "plain")):
             scratch = np.full(lay.n_ext, np.nan)
             ext = lay.output(real, scratch)

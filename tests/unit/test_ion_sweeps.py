@@ -224,7 +224,8 @@ def test_neutral_window_pass_vectorises():
 
     from slabsph.physics.ambipolar import _neutral_window_pass
 
-    options = {k: v for k, v in _neutral_window_pass.targetoptions.items() if k not in ("cache", "nopython")}
+    options = {k: v for k, v in _neutral_window_pass.targetoptions.items()
+               if k not in ("cache", "nopython")}
     fresh = njit(**options)(_neutral_window_pass.py_func)
     n = 64
     x = np.linspace(0.0, 1.0, n)

@@ -55,7 +55,6 @@ def test_exp_within_one_ulp(flags):
     x = np.concatenate([rng.uniform(-708.0, 709.78, 400_000), rng.uniform(-1.0, 1.0, 200_000),
                         rng.uniform(-1e-8, 1e-8, 50_000), np.arange(-700.0, 700.0, 0.5)])
     err = _ulp_error(_run(0, x, flags), np.exp(x))
-    print(f"exp ({flags}): max {err.max():.2f} ulp")
     assert err.max() <= 1.0, f"exp: max error {err.max():.2f} ulp at x = {x[np.argmax(err)]!r}"
 
 
@@ -74,17 +73,18 @@ def test_exp_extremes_and_specials(flags):
 
 @pytest.mark.parametrize("which, tol", [(1, 2.0), (2, 4.0)])
 @FLAGS
-def test_log_within_two_ulp(which, tol, flags):
+def test_log_and_log10_within_their_ulp_bounds(which, tol, flags):
     rng = np.random.default_rng(12)
+    specials = [np.finfo(float).max, 5e-324, 0.7071067811865476, 1.4142135623730951]
     x = np.concatenate([np.exp(rng.uniform(-700.0, 700.0, 400_000)), rng.uniform(0.5, 2.0, 200_000),
-                        1.0 + rng.uniform(-1e-6, 1e-6, 100_000), rng.uniform(1e-320, 2.3e-308, 10_000),
-                        np.array([np.finfo(float).max, 5e-324, 0.7071067811865476, 1.4142135623730951])])
+                        1.0 + rng.uniform(-1e-6, 1e-6, 100_000),
+                        rng.uniform(1e-320, 2.3e-308, 10_000), np.array(specials)])
     want = np.log(x) if which == 1 else np.log10(x)
     keep = want != 0.0
     err = _ulp_error(_run(which, x, flags)[keep], want[keep])
     name = "log" if which == 1 else "log10"
-    print(f"{name} ({flags}): max {err.max():.2f} ulp")
-    assert err.max() <= tol, f"{name}: max error {err.max():.2f} ulp at x = {x[keep][np.argmax(err)]!r}"
+    worst = x[keep][np.argmax(err)]
+    assert err.max() <= tol, f"{name}: max error {err.max():.2f} ulp at x = {worst!r}"
     assert _run(which, np.array([1.0]), flags)[0] == 0.0
 
 
@@ -93,7 +93,8 @@ def test_log_specials(flags):
     x = np.array([0.0, -0.0, np.inf, 1.0])
     with np.errstate(divide="ignore"):
         want = np.log(x)
-    assert np.array_equal(_run(1, x, flags), want), f"log{tuple(x)} = {_run(1, x, flags)}, NumPy {want}"
+    got = _run(1, x, flags)
+    assert np.array_equal(got, want), f"log{tuple(x)} = {got}, NumPy {want}"
     got = _run(1, np.array([-1.0, np.nan, -np.inf]), flags)
     assert np.all(np.isnan(got)), f"log of negative or NaN must be NaN, got {got}"
 
