@@ -25,7 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit, prange
 
-from .arrays import largest, padded_view
+from .arrays import padded_view
 from .kernels import SUPPORT
 
 
@@ -303,12 +303,12 @@ def band_size(z, h, h_max, band, upper):
     return size
 
 
-def band_sizes(z, h, band: float, n_fit: int) -> tuple[int, int]:
+def band_sizes(z, h, h_max: float, band: float, n_fit: int) -> tuple[int, int]:
     """``(n_lo, n_hi)``: the particles of the lower and the upper surface band of a free
-    slab (:func:`band_size`), counted from each surface of the z-sorted particles, checked
-    to leave ``n_fit`` fit particles inside each, whose rates are complete SPH sums."""
+    slab (:func:`band_size`; ``h_max`` the largest ``h``), counted from each surface of the
+    z-sorted particles, checked to leave ``n_fit`` fit particles inside each, whose rates
+    are complete SPH sums."""
     n = z.shape[0]
-    h_max = largest((h,))
     n_lo = band_size(z, h, h_max, band, False)
     n_hi = band_size(z, h, h_max, band, True)
     if n_lo + n_hi + 2 * n_fit > n:

@@ -75,6 +75,7 @@ class NeutralHydro:
         self.G = G
         self.cooling = cooling
         self.layout = None
+        self.h_max = 0.0                   # the largest h of the last density solve
         self._extended_zvm = None
         self._zero_B = None                # the B array last zeroed (nothing else writes it)
         self._work = arrays.WorkBuffers()
@@ -142,6 +143,7 @@ class NeutralHydro:
                 f"h-rho iteration did not converge for particle id {int(ps.ids[bad])} at "
                 f"z = {ps.z[bad]:.6g} within {prm.h_max_iter} iterations")
         self.layout = lay
+        self.h_max = h_max
         self._extended_zvm = (z, v, m)
         self.eos.pressure_and_sound_speed(ps.rho, ps.u, ps.p, ps.c)
         if self.ideal_mhd:
@@ -175,13 +177,15 @@ class NeutralHydro:
             ps.dudt[:] = 0.0
 
     def extrapolate_boundary_rates(self, ps) -> None:
-        """The paper's boundary particles: linear extrapolation of the hydro rates (SPEC 4).
+        """The paper's boundary particles: linear extrapolation of the hydro rates (SPEC 4),
+        after :meth:`density` (whose largest h it uses) and :meth:`forces`.
 
         The fit is linear in the Lagrangian column-mass coordinate: there the pressure
         acceleration of a hydrostatic slab, ``-g = 2 pi G (2 sigma - M)``, is exactly linear
         whatever the density profile, so the extrapolation keeps an equilibrium intact.
         """
-        n_lo, n_hi = band_sizes(ps.z, ps.h, self.boundary.band, self.boundary.fit_particles)
+        n_lo, n_hi = band_sizes(ps.z, ps.h, self.h_max, self.boundary.band,
+                                self.boundary.fit_particles)
         extrapolate_bands(ps.m, n_lo, n_hi, self.boundary.fit_particles,
                           self._work.get("sigma", ps.n), (ps.acc, ps.dudt, ps.v_d, ps.heat_ad))
 
