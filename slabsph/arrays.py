@@ -18,6 +18,8 @@ import weakref
 import numpy as np
 from numba import njit, prange
 
+from . import vecmath
+
 _PAGE = 4096
 _LINE = 64
 #: cache lines between the start offsets (mod 4 KiB) of consecutively allocated arrays;
@@ -164,12 +166,13 @@ def largest(arrays) -> float:
 def range_max(a, lo, hi) -> float:
     """The largest of ``a[lo:hi]`` (``-inf`` if empty, NaN if any is NaN, as ``np.max``):
     the serial part of :func:`largest`, for kernels that find a maximum chunk by chunk."""
-    b = -np.inf
+    best = vecmath.order_key(-np.inf)    # (an integer maximum: the loop vectorises)
     nan = False
     for i in range(lo, hi):
-        nan |= np.isnan(a[i])
-        b = max(b, a[i])
-    return np.nan if nan else b
+        x = a[np.uintp(i)]                 # unsigned: no wrap-around test
+        nan |= np.isnan(x)
+        best = max(best, vecmath.order_key(x))
+    return np.nan if nan else vecmath.from_order_key(best)
 
 
 @njit(cache=True, parallel=True)

@@ -1,5 +1,11 @@
 """Time integrators; the fixed order of the stages of one step lives here.
 
+A step is the integrator's opening stage (:attr:`Integrator.open`), the evaluation of every
+rate, and one closing pass (:func:`close_step`): leapfrog's closing half kick, the viscosity
+switch and the neutrals' time-step minima. They share the pass because each is a few
+operations per particle, and at large N a pass over memory of their own costs more than
+their arithmetic.
+
 * ``leapfrog``: kick-drift-kick (second order). Half kick of ``v`` and ``u`` with the
   current rates, drift of ``z`` by a full step, a predicted ``v, u`` at the end of the
   step for the rate evaluation (as Phantom does), then the closing half kick.
@@ -9,13 +15,19 @@ Both also advance the smoothing length as the initial guess of the next density 
 ``dh/dt = h div v`` (``h rho`` is constant per particle in 1D, eq. 3), so that the
 h-rho iteration usually needs a single neighbour walk. Each stage is one fused Numba
 loop over the particles.
-
-``evaluate(ps)`` recomputes every rate of the particle set in place (it may reorder it).
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
 from numba import njit, prange
+
+from . import vecmath
+from .physics.hydro import switched_alpha
+from .timestep import CHUNK, alfven_speed, keep_smaller, neutral_quotients, smallest
 
 
 @njit(cache=True, inline="always")
@@ -39,15 +51,6 @@ def _kick_drift(z, v, acc, v_half, u, dudt, u_half, h, divv, dt, evolve_u):
             u_half[i] = uh
             u[i] = uh + half * dudt[i]
         h[i] = _predict_h(h[i], divv[i], dt)
-
-
-@njit(cache=True, parallel=True)
-def _closing_kick(v, acc, v_half, u, dudt, u_half, dt, evolve_u):
-    half = 0.5 * dt
-    for i in prange(v.shape[0]):
-        v[i] = v_half[i] + half * acc[i]
-        if evolve_u:
-            u[i] = u_half[i] + half * dudt[i]
 
 
 @njit(cache=True, parallel=True)
@@ -84,15 +87,82 @@ def ion_corrector(z, v, v_start, B, dBdt, dBdt_start, dt, with_field):
             B[a] += half * (dBdt[a] - dBdt_start[a])
 
 
-def leapfrog_step(ps, dt: float, evaluate, evolve_u: bool) -> None:
+@njit(cache=True, parallel=True, fastmath=vecmath.CALLER_FASTMATH)
+def _close_step(kick, evolve_u, dt, have_history, switch, limits, v, acc, v_half, u, dudt,
+                u_half, alpha, divv, divv_old, h, c, mu_max, B, rho):
+    """The closing pass of :func:`close_step`; returns the two time-step minima."""
+    scheme, alpha_max, alpha_min, decay = switch
+    paper, beta_over_alpha, with_alfven = limits
+    half = 0.5 * dt
+    n = v.shape[0]
+    n_chunks = (n + CHUNK - 1) // CHUNK
+    cour = np.empty(max(n_chunks, 1))
+    accel = np.empty(max(n_chunks, 1))
+    for k in prange(n_chunks):
+        best_c = vecmath.order_key(np.inf)
+        best_a = best_c
+        for i_ in range(k * CHUNK, min((k + 1) * CHUNK, n)):
+            i = np.uintp(i_)       # unsigned: no wrap-around test, so the loop vectorises
+            vi = v[i]
+            if kick:
+                vi = v_half[i] + half * acc[i]
+                v[i] = vi
+                if evolve_u:
+                    u[i] = u_half[i] + half * dudt[i]
+            a = alpha[i]
+            if scheme != 0:
+                a = switched_alpha(a, divv[i], divv_old[i], h[i], c[i], dt, have_history, scheme,
+                                   alpha_max, alpha_min, decay)
+                alpha[i] = a
+            divv_old[i] = divv[i]
+            v_a = alfven_speed(B[i], rho[i]) if with_alfven else 0.0
+            q_c, q_a = neutral_quotients(paper, h[i], vi, c[i], acc[i], a, beta_over_alpha,
+                                         mu_max[i], v_a)
+            best_c = keep_smaller(best_c, q_c)
+            best_a = keep_smaller(best_a, q_a)
+        cour[k] = vecmath.from_order_key(best_c)
+        accel[k] = vecmath.from_order_key(best_a)
+    return smallest(cour, n_chunks), smallest(accel, n_chunks)
+
+
+def close_step(ps, dt: float, kick: bool, evolve_u: bool, have_history: bool, switch: tuple,
+               limits: tuple) -> tuple[float, float]:
+    """End a step of ``dt`` of the neutrals ``ps``, after the evaluation of its rates.
+
+    * ``kick``: leapfrog's closing half kick, ``v = v_half + dt/2 a`` (and ``u`` ``evolve_u``);
+    * the viscosity switch ``switch = (scheme, alpha_max, alpha_min, decay)`` advances
+      ``alpha`` over ``dt`` (:func:`slabsph.physics.hydro.switched_alpha`; scheme 0: constant),
+      and ``divv_old`` takes ``div v``, the history of the next step;
+    * returns the time-step minima ``(min h / signal, min h / |a|)`` of the new state
+      (:func:`slabsph.timestep.neutral_quotients`, ``limits = (paper, beta/alpha,
+      with_alfven)``), for :func:`slabsph.timestep.neutral_step_size`.
+    """
+    scheme, alpha_max, alpha_min, decay = switch
+    paper, beta_over_alpha, with_alfven = limits
+    cour, accel = _close_step(bool(kick), bool(evolve_u), float(dt), bool(have_history),
+                              (int(scheme), float(alpha_max), float(alpha_min), float(decay)),
+                              (bool(paper), float(beta_over_alpha), bool(with_alfven)),
+                              ps.v, ps.acc, ps.v_half, ps.u, ps.dudt, ps.u_half, ps.alpha,
+                              ps.divv, ps.divv_old, ps.h, ps.c, ps.mu_max, ps.B, ps.rho)
+    return float(cour), float(accel)
+
+
+def _leapfrog_open(ps, dt: float, evolve_u: bool) -> None:
     _kick_drift(ps.z, ps.v, ps.acc, ps.v_half, ps.u, ps.dudt, ps.u_half, ps.h, ps.divv, dt, evolve_u)
-    evaluate(ps)
-    _closing_kick(ps.v, ps.acc, ps.v_half, ps.u, ps.dudt, ps.u_half, dt, evolve_u)
 
 
-def euler_step(ps, dt: float, evaluate, evolve_u: bool) -> None:
+def _euler_open(ps, dt: float, evolve_u: bool) -> None:
     _euler_update(ps.z, ps.v, ps.acc, ps.u, ps.dudt, ps.h, ps.divv, dt, evolve_u)
-    evaluate(ps)
 
 
-INTEGRATORS = {"leapfrog": leapfrog_step, "euler": euler_step}
+@dataclass(frozen=True)
+class Integrator:
+    """The stages of one integrator around the evaluation of the rates."""
+
+    #: ``open(ps, dt, evolve_u)``: everything before the evaluation of a step of ``dt``
+    open: Callable
+    #: whether :func:`close_step` ends the step with a half kick
+    closing_kick: bool
+
+
+INTEGRATORS = {"leapfrog": Integrator(_leapfrog_open, True), "euler": Integrator(_euler_open, False)}

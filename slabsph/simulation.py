@@ -25,7 +25,7 @@ from .boundary import Boundary
 from .config import Config, load_config
 from .errors import SimulationError
 from .diagnostics import EV_COLUMNS, global_quantities, mass_weighted_sums
-from .integrate import INTEGRATORS, ion_corrector, ion_predictor
+from .integrate import INTEGRATORS, close_step, ion_corrector, ion_predictor
 from .kernels import SUPPORT
 from .physics.eos import EquationOfState
 from .physics.cooling import CoolingModel
@@ -35,7 +35,8 @@ from .physics.twofluid import TwoFluid, TwoFluidParams
 from .problems import heating_override, initial_conditions
 from .state import Clock, IonSet, ParticleSet
 from .thermal_map import SpaceTimeMap, criterion_flags
-from .timestep import ad_diffusion_timestep, cooling_timestep, ion_timestep, neutral_timestep
+from .timestep import (ad_diffusion_timestep, cooling_timestep, ion_timestep, neutral_step_size,
+                       neutral_timestep)
 
 #: Relative tolerance for "the clock has reached an output time".
 _TIME_EPS = 1e-12
@@ -80,7 +81,10 @@ class Simulation:
         if cfg.magnetic.model == "two_fluid":
             self.twofluid = TwoFluid(TwoFluidParams.from_config(cfg),
                                      IonisationLaw.from_config(cfg.ionisation), self.boundary)
-        self._advance = INTEGRATORS[cfg.run.integrator]
+        self._integrator = INTEGRATORS[cfg.run.integrator]
+        prm = self.hydro_params
+        self._switch = (prm.switch, prm.alpha, prm.alpha_min, prm.decay)
+        self._limits = (cfg.timestep.criteria == "paper", prm.beta_over_alpha, self.hydro.ideal_mhd)
         # super-time-stepped ambipolar drift (RKL2): the super steps of the coming step, run
         # inside its evaluation once the neutrals have moved (see step()), and their count
         self._sts = self.twofluid is not None and cfg.timestep.ad_integrator == "sts"
@@ -102,8 +106,8 @@ class Simulation:
                 self.ions = IonSet.from_arrays(**ion_ic, ids=np.arange(1, len(ion_ic["z"]) + 1))
                 self.ions.h_x[:] = np.interp(self.ions.z, self.neutrals.z, self.neutrals.h)
             self.evaluate(self.neutrals)
-            self.hydro.update_alpha(self.neutrals, 0.0, have_history=False)
-            self.clock.dt = self.timestep()
+            limits = self._close_step(0.0, kick=False, have_history=False)
+            self.clock.dt = self.timestep(limits)
         else:
             # a restored state carries its rates and time step: nothing is recomputed, so a
             # restarted run continues bitwise like an uninterrupted one
@@ -160,12 +164,23 @@ class Simulation:
         self._initial_evaluation = False
         return ps.a_drag
 
-    def timestep(self) -> float:
+    def _close_step(self, dt: float, kick: bool, have_history: bool) -> tuple[float, float]:
+        """The neutrals' closing pass of a step of ``dt`` (:func:`slabsph.integrate.close_step`):
+        the closing half kick (``kick``), the viscosity switch, and the time-step minima."""
+        return close_step(self.neutrals, dt, kick, not self.eos.isothermal, have_history,
+                          self._switch, self._limits)
+
+    def timestep(self, neutral_limits: tuple[float, float] | None = None) -> float:
+        """The next time step, from the neutrals' ``neutral_limits`` of the closing pass, or
+        (``None``) from their stored state."""
         ps = self.neutrals
         tcfg = self.cfg.timestep
-        v_alfven = ps.B / np.sqrt(ps.rho) if self.hydro.ideal_mhd else None
-        dt = neutral_timestep(tcfg.criteria, tcfg.courant, ps.h, ps.v, ps.c, ps.acc, ps.alpha,
-                              self.hydro_params.beta_over_alpha, ps.mu_max, v_alfven)
+        if neutral_limits is not None:
+            dt = neutral_step_size(tcfg.courant, neutral_limits)
+        else:
+            dt = neutral_timestep(tcfg.criteria, tcfg.courant, ps.h, ps.v, ps.c, ps.acc, ps.alpha,
+                                  self.hydro_params.beta_over_alpha, ps.mu_max,
+                                  (ps.B, ps.rho) if self.hydro.ideal_mhd else None)
         if self.ions is not None:
             dt = min(dt, ion_timestep(tcfg.criteria, tcfg.courant, self.ions, self.cfg.ambipolar.gamma_ad,
                                       diffusion_limit=not self._sts))
@@ -208,10 +223,9 @@ class Simulation:
                     self._drift_first_half(dt)
                 ion_predictor(ions.z, ions.v_n if self._sts else ions.v, ions.v_start, ions.B,
                               ions.dBdt, ions.dBdt_start, dt, eq14)
-            if frozen:
-                self.evaluate(self.neutrals)
-            else:
-                self._advance(self.neutrals, dt, self.evaluate, not self.eos.isothermal)
+            if not frozen:
+                self._integrator.open(self.neutrals, dt, not self.eos.isothermal)
+            self.evaluate(self.neutrals)
         except SimulationError as exc:
             raise SimulationError(f"{exc} (in step {self.clock.step + 1}, from t = {self.clock.t:.6g})") from None
         finally:
@@ -219,7 +233,8 @@ class Simulation:
         if ions is not None and self.cfg.run.integrator == "leapfrog" and not self._sts:
             ion_corrector(ions.z, ions.v, ions.v_start, ions.B, ions.dBdt, ions.dBdt_start, dt,
                           eq14)
-        self.hydro.update_alpha(self.neutrals, dt, self._have_history)
+        limits = self._close_step(dt, kick=not frozen and self._integrator.closing_kick,
+                                  have_history=self._have_history)
         self._have_history = True
         # cumulative source energies, with the weights the integrator gives the rates
         p_after = self._powers = self._source_powers()
@@ -229,7 +244,7 @@ class Simulation:
         self.clock.e_ad += dt * (w_old * p_before[2] + w_new * p_after[2])
         self.clock.t += dt
         self.clock.step += 1
-        self.clock.dt = self.timestep()
+        self.clock.dt = self.timestep(limits)
         return dt
 
     # -- super-time-stepped ambipolar drift (ad_integrator = "sts") ----------------------

@@ -11,15 +11,17 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
+from . import vecmath
+
 _TINY = 1e-300
 
 
-#: Particles per parallel chunk of :func:`_neutral_limits`.
-_CHUNK = 4096
+#: Particles per parallel chunk of the time-step minima.
+CHUNK = 4096
 
 
 @njit(cache=True, inline="always")
-def _smallest(per_chunk, n_chunks):
+def smallest(per_chunk, n_chunks):
     """The smallest of the first ``n_chunks`` values (infinite if none): a serial loop, as
     in a ``parallel=True`` function ``np.full`` and ``.min()`` would each launch a parallel
     region of their own (microseconds per call)."""
@@ -29,38 +31,68 @@ def _smallest(per_chunk, n_chunks):
     return best
 
 
+@njit(cache=True, inline="always")
+def keep_smaller(best_key, q):
+    """A running minimum of ``q`` kept as :func:`slabsph.vecmath.order_key` (start from
+    ``order_key(inf)``): an integer minimum, with which the loop vectorises."""
+    return min(best_key, vecmath.order_key(q))
+
+
+@njit(cache=True, inline="always")
+def neutral_quotients(paper, h, v, c, acc, alpha, beta_over_alpha, mu_max, v_alfven):
+    """One neutral's ``(h / signal, h / |a|)``. ``paper``: the signal is ``|v|``; else
+    ``c + |v| + 1.2 (alpha c + beta mu_max) + v_A`` (``v_alfven`` 0 without a field)."""
+    if paper:
+        signal = abs(v)
+    else:
+        signal = c + abs(v) + 1.2 * (alpha * c + beta_over_alpha * alpha * mu_max) + v_alfven
+    return h / max(signal, _TINY), h / max(abs(acc), _TINY)
+
+
+@njit(cache=True, inline="always")
+def alfven_speed(B, rho):
+    """``|B| / sqrt(mu0 rho)`` (code units, ``mu0 = 1``)."""
+    return abs(B) / np.sqrt(rho)
+
+
 @njit(cache=True, parallel=True)
-def _neutral_limits(paper, h, v, c, acc, alpha, beta_over_alpha, mu_max, v_alfven, with_alfven):
-    """``(min h / signal, min h / |a|)`` over the particles (chunked parallel minima).
-    ``paper``: the signal is ``|v|``; else ``c + |v| + 1.2 (alpha c + beta mu_max) [+ v_A]``."""
+def _neutral_limits(paper, h, v, c, acc, alpha, beta_over_alpha, mu_max, B, rho, with_alfven):
+    """``(min h / signal, min h / |a|)`` over the particles (chunked parallel minima of
+    :func:`neutral_quotients`, with the Alfven speed of ``B, rho`` ``with_alfven``)."""
     n = h.shape[0]
-    n_chunks = (n + _CHUNK - 1) // _CHUNK
+    n_chunks = (n + CHUNK - 1) // CHUNK
     cour = np.empty(max(n_chunks, 1))       # (np.full and .min() would be parallel regions
-    accel = np.empty(max(n_chunks, 1))      # of their own: explicit loops, see _smallest)
+    accel = np.empty(max(n_chunks, 1))      # of their own: explicit loops, see smallest)
     for k in prange(n_chunks):
-        best_c = np.inf
-        best_a = np.inf
-        for i in range(k * _CHUNK, min((k + 1) * _CHUNK, n)):
-            if paper:
-                signal = abs(v[i])
-            else:
-                signal = c[i] + abs(v[i]) + 1.2 * (alpha[i] * c[i] + beta_over_alpha * alpha[i] * mu_max[i])
-                if with_alfven:
-                    signal += v_alfven[i]
-            best_c = min(best_c, h[i] / max(signal, _TINY))
-            best_a = min(best_a, h[i] / max(abs(acc[i]), _TINY))
-        cour[k] = best_c
-        accel[k] = best_a
-    return _smallest(cour, n_chunks), _smallest(accel, n_chunks)
+        best_c = vecmath.order_key(np.inf)
+        best_a = best_c
+        for i_ in range(k * CHUNK, min((k + 1) * CHUNK, n)):
+            i = np.uintp(i_)       # unsigned: no wrap-around test, so the loop vectorises
+            v_a = alfven_speed(B[i], rho[i]) if with_alfven else 0.0
+            q_c, q_a = neutral_quotients(paper, h[i], v[i], c[i], acc[i], alpha[i],
+                                         beta_over_alpha, mu_max[i], v_a)
+            best_c = keep_smaller(best_c, q_c)
+            best_a = keep_smaller(best_a, q_a)
+        cour[k] = vecmath.from_order_key(best_c)
+        accel[k] = vecmath.from_order_key(best_a)
+    return smallest(cour, n_chunks), smallest(accel, n_chunks)
+
+
+def neutral_step_size(courant: float, limits) -> float:
+    """``C min(min h / signal, sqrt(min h / |a|))`` from the two minima ``limits``."""
+    cour, accel = limits
+    return courant * min(float(cour), float(np.sqrt(accel)))
 
 
 def neutral_timestep(criteria: str, courant: float, h, v, c, acc, alpha, beta_over_alpha,
-                     mu_max, v_alfven=None) -> float:
-    """Smallest per-particle time step of the neutrals (infinite if nothing limits it)."""
-    with_alfven = v_alfven is not None
-    cour, accel = _neutral_limits(criteria == "paper", h, v, c, acc, alpha, float(beta_over_alpha),
-                                  mu_max, v_alfven if with_alfven else h, with_alfven)
-    return courant * min(cour, float(np.sqrt(accel)))
+                     mu_max, field=None) -> float:
+    """Smallest per-particle time step of the neutrals (infinite if nothing limits it);
+    ``field = (B, rho)`` adds the Alfven speed to the signal (ideal MHD)."""
+    with_alfven = field is not None
+    B, rho = field if with_alfven else (h, h)
+    return neutral_step_size(courant, _neutral_limits(criteria == "paper", h, v, c, acc, alpha,
+                                                      float(beta_over_alpha), mu_max, B, rho,
+                                                      with_alfven))
 
 
 @njit(cache=True, parallel=True)
@@ -68,26 +100,28 @@ def _ion_limits(paper, h, h_x, B, rho_i, rho_n, c, v, gamma_ad):
     """``(min h / signal, min h^2 / eta_AD)`` over the ions (chunked parallel minima), with
     ``h = min(h, h_x)`` in the first; see :func:`ion_timestep`."""
     n = h.shape[0]
-    n_chunks = (n + _CHUNK - 1) // _CHUNK
+    n_chunks = (n + CHUNK - 1) // CHUNK
     signal = np.empty(max(n_chunks, 1))
     diffusion = np.empty(max(n_chunks, 1))
     for k in prange(n_chunks):
-        best_s = np.inf
-        best_d = np.inf
-        for a in range(k * _CHUNK, min((k + 1) * _CHUNK, n)):
+        best_s = vecmath.order_key(np.inf)
+        best_d = best_s
+        for a_ in range(k * CHUNK, min((k + 1) * CHUNK, n)):
+            a = np.uintp(a_)       # unsigned: no wrap-around test, so the loop vectorises
             hh = min(h[a], h_x[a])
             if paper:
-                v_a = abs(B[a]) / np.sqrt(rho_i[a])
-                best_s = min(best_s, hh / max(v_a, _TINY), hh / max(abs(v[a]), _TINY))
+                v_a = alfven_speed(B[a], rho_i[a])
+                q_s = min(hh / max(v_a, _TINY), hh / max(abs(v[a]), _TINY))
             else:
-                v_an = abs(B[a]) / np.sqrt(rho_n[a])
-                best_s = min(best_s, hh / max(c[a] + v_an + abs(v[a]), _TINY))
+                v_an = alfven_speed(B[a], rho_n[a])
+                q_s = hh / max(c[a] + v_an + abs(v[a]), _TINY)
+            best_s = keep_smaller(best_s, q_s)
             eta_ad = B[a] * B[a] / (gamma_ad * rho_i[a] * rho_n[a])
             # the drift is a sum over ions: its stability is set by the ion smoothing length
-            best_d = min(best_d, h[a] * h[a] / max(eta_ad, _TINY))
-        signal[k] = best_s
-        diffusion[k] = best_d
-    return _smallest(signal, n_chunks), _smallest(diffusion, n_chunks)
+            best_d = keep_smaller(best_d, h[a] * h[a] / max(eta_ad, _TINY))
+        signal[k] = vecmath.from_order_key(best_s)
+        diffusion[k] = vecmath.from_order_key(best_d)
+    return smallest(signal, n_chunks), smallest(diffusion, n_chunks)
 
 
 def ion_timestep(criteria: str, courant: float, ions, gamma_ad: float,
@@ -119,18 +153,19 @@ def _cooling_limit(u, cool, heat_cr, heat_ad, ad_heating, beta):
     """``min u / max(|Omega|, |beta Lambda|)`` (chunked parallel minimum); see
     :func:`cooling_timestep`."""
     n = u.shape[0]
-    n_chunks = (n + _CHUNK - 1) // _CHUNK
+    n_chunks = (n + CHUNK - 1) // CHUNK
     best = np.empty(max(n_chunks, 1))
     for k in prange(n_chunks):
-        b = np.inf
-        for i in range(k * _CHUNK, min((k + 1) * _CHUNK, n)):
+        b = vecmath.order_key(np.inf)
+        for i_ in range(k * CHUNK, min((k + 1) * CHUNK, n)):
+            i = np.uintp(i_)       # unsigned: no wrap-around test, so the loop vectorises
             net = cool[i] - heat_cr[i]
             if ad_heating:
                 net -= heat_ad[i]
             scale = max(abs(net), abs(beta[i] * cool[i]))
-            b = min(b, u[i] / max(scale, _TINY))
-        best[k] = b
-    return _smallest(best, n_chunks)
+            b = keep_smaller(b, u[i] / max(scale, _TINY))
+        best[k] = vecmath.from_order_key(b)
+    return smallest(best, n_chunks)
 
 
 def cooling_timestep(courant: float, u, cool, heat_cr, heat_ad, ad_heating: bool, beta) -> float:

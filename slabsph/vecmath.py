@@ -44,6 +44,7 @@ _TWO_MINUS_54 = 1.0 / _TWO_54
 _LN_DBL_MAX = 709.782712893384             # exp overflows from here on
 _MANTISSA_BITS = (1 << 52) - 1
 _EXPONENT_ONE = 1023 << 52
+_MAGNITUDE_BITS = (1 << 63) - 1
 
 
 @intrinsic
@@ -132,3 +133,19 @@ def log(x):
 def log10(x):
     """Base-10 logarithm, ``log(x) / ln 10`` (within 4 ulp); vectorisable."""
     return log(x) * _INV_LN10
+
+
+@njit(cache=True, inline="always")
+def order_key(x):
+    """An int64 that orders the float64 ``x`` as its value (``-0.0`` just below ``+0.0``; NaN
+    beyond the infinity of its sign): the bit pattern, with the magnitude bits of negative
+    numbers flipped. An integer minimum or maximum vectorises, a floating-point one does not
+    (not without the ``nnan`` flag); :func:`from_order_key` turns it back."""
+    bits = _float_as_bits(x)
+    return bits if bits >= 0 else bits ^ _MAGNITUDE_BITS
+
+
+@njit(cache=True, inline="always")
+def from_order_key(key):
+    """The float64 of an :func:`order_key` (the flip is its own inverse)."""
+    return _bits_as_float(key if key >= 0 else key ^ _MAGNITUDE_BITS)

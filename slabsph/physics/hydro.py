@@ -534,41 +534,39 @@ def force_kernel(z, v, m, h, hinv, rho, c, alpha, p_force_term, p_gas_term, righ
                       left_reach, beta_over_alpha, eps, first, i0, i1, lo, hi, acc, dudt, mu_max)
 
 
-@njit(cache=True, parallel=True, fastmath=vecmath.CALLER_FASTMATH)
-def viscosity_switch_kernel(alpha, divv, divv_old, h, c, dt, have_history,
-                            scheme, alpha_max, alpha_min, decay):
-    """Advance per-particle viscosity ``alpha`` over ``dt``.
+@njit(cache=True, inline="always")
+def switched_alpha(alpha, divv, divv_old, h, c, dt, have_history, scheme, alpha_max, alpha_min,
+                   decay):
+    """One particle's viscosity ``alpha`` advanced over ``dt`` (callers compile with
+    :data:`slabsph.vecmath.CALLER_FASTMATH`).
 
     ``scheme`` 1: Morris & Monaghan (1997), ``dalpha/dt = -(alpha - alpha_min)/tau
     + max(-div v, 0)(alpha_max - alpha)`` integrated exactly for frozen coefficients.
     ``scheme`` 2: Cullen & Dehnen (2010), ``alpha_loc = alpha_max A / (A + c^2/(2h)^2)`` with
     ``A = max(-d(div v)/dt, 0)`` from time differencing; alpha jumps up to ``alpha_loc`` and
     otherwise decays towards it on ``tau = h / (decay c)``. ``tau`` uses the local sound speed.
-    ``divv_old`` takes ``divv`` afterwards, the history of the next step.
     """
-    for i in prange(alpha.shape[0]):
-        inv_tau = decay * c[i] / h[i]          # 1 / tau; 0 (no decay) where c = 0
-        if scheme == 1:
-            src = max(-divv[i], 0.0)
-            rate = inv_tau + src
-            eq = (alpha_min * inv_tau + src * alpha_max) / rate if rate > 0.0 else alpha[i]
-            a = eq + (alpha[i] - eq) * vecmath.exp(-rate * dt)
+    inv_tau = decay * c / h                # 1 / tau; 0 (no decay) where c = 0
+    if scheme == 1:
+        src = max(-divv, 0.0)
+        rate = inv_tau + src
+        eq = (alpha_min * inv_tau + src * alpha_max) / rate if rate > 0.0 else alpha
+        a = eq + (alpha - eq) * vecmath.exp(-rate * dt)
+    else:
+        a_src = 0.0
+        if have_history and dt > 0.0:
+            a_src = max(-(divv - divv_old) / dt, 0.0)
+        # shocks also show up as strong convergence: keep alpha high where div v << 0
+        hs = 2.0 * h
+        loc = alpha_max * hs * hs * a_src / (hs * hs * a_src + c * c) if a_src > 0.0 else 0.0
+        if loc < alpha_min:
+            loc = alpha_min
+        if alpha < loc:
+            a = loc
         else:
-            a_src = 0.0
-            if have_history and dt > 0.0:
-                a_src = max(-(divv[i] - divv_old[i]) / dt, 0.0)
-            # shocks also show up as strong convergence: keep alpha high where div v << 0
-            hs = 2.0 * h[i]
-            loc = alpha_max * hs * hs * a_src / (hs * hs * a_src + c[i] * c[i]) if a_src > 0.0 else 0.0
-            if loc < alpha_min:
-                loc = alpha_min
-            if alpha[i] < loc:
-                a = loc
-            else:
-                a = loc + (alpha[i] - loc) * vecmath.exp(-dt * inv_tau)
-        if a < alpha_min:
-            a = alpha_min
-        if a > alpha_max:
-            a = alpha_max
-        alpha[i] = a
-        divv_old[i] = divv[i]
+            a = loc + (alpha - loc) * vecmath.exp(-dt * inv_tau)
+    if a < alpha_min:
+        a = alpha_min
+    if a > alpha_max:
+        a = alpha_max
+    return a

@@ -188,14 +188,3 @@ class NeutralHydro:
                                 self.boundary.fit_particles)
         extrapolate_bands(ps.m, n_lo, n_hi, self.boundary.fit_particles,
                           self._work.get("sigma", ps.n), (ps.acc, ps.dudt, ps.v_d, ps.heat_ad))
-
-    # -- viscosity switch ------------------------------------------------------------
-    def update_alpha(self, ps, dt: float, have_history: bool) -> None:
-        """Advance the viscosity switch over ``dt`` and remember div v for the next step."""
-        prm = self.params
-        if prm.switch != 0:
-            hydro.viscosity_switch_kernel(ps.alpha, ps.divv, ps.divv_old, ps.h, ps.c, dt,
-                                          have_history, prm.switch, prm.alpha, prm.alpha_min,
-                                          prm.decay)
-        else:
-            ps.divv_old[:] = ps.divv

@@ -27,6 +27,8 @@ def test_largest_matches_numpy_and_keeps_nan():
     b[_SCAN_CHUNK + 1234] = np.nan     # in the second parallel chunk
     assert np.isnan(largest((a, b, c))), "a NaN must propagate, as it does through np.max"
     assert largest((np.empty(0),)) == -np.inf
+    negative = -np.abs(rng.normal(size=2 * _SCAN_CHUNK + 5)) - 1.0
+    assert largest((negative,)) == np.max(negative), "the largest of negative numbers"
 
 
 def test_padded_view_writes_only_the_padding():

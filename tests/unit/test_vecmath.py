@@ -1,6 +1,6 @@
 """The vectorisable ``exp``/``log`` of :mod:`slabsph.vecmath` against NumPy's libm: error in
 ulp over the whole double range, the special values, and that a loop calling them does
-vectorise (the reason they exist). Every check runs twice: compiled plainly, and with
+vectorise (the reason they exist); the order keys of float minima and maxima. Every check runs twice: compiled plainly, and with
 ``vecmath.CALLER_FASTMATH``, the flags the kernels that call them are compiled with."""
 
 import numpy as np
@@ -106,3 +106,48 @@ def test_loops_vectorise(loop):
     ir = "".join(loop.inspect_llvm().values())
     assert "x double>" in ir, f"{loop.__name__} did not vectorise (no vector of doubles in its IR)"
     assert "@llvm.exp.f64" not in ir and "@llvm.log.f64" not in ir, "a libm call survived"
+
+
+@njit(cache=False)
+def _keys(x, out):
+    for i in range(x.shape[0]):
+        out[i] = vecmath.order_key(x[i])
+
+
+@njit(cache=False)
+def _from_keys(k, out):
+    for i in range(k.shape[0]):
+        out[i] = vecmath.from_order_key(k[i])
+
+
+@njit(cache=False)
+def _key_minimum(x):
+    best = vecmath.order_key(np.inf)
+    for i in range(x.shape[0]):
+        best = min(best, vecmath.order_key(x[np.uintp(i)]))
+    return best
+
+
+def test_order_keys_order_like_the_values_and_turn_back():
+    rng = np.random.default_rng(7)
+    x = np.concatenate([rng.normal(size=2000) * 10.0 ** rng.integers(-300, 300, 2000),
+                        [0.0, -0.0, np.inf, -np.inf, 5e-324, -5e-324, 1.0, -1.0]])
+    keys = np.empty(x.shape[0], dtype=np.int64)
+    _keys(x, keys)
+    order = np.argsort(keys, kind="stable")
+    assert np.all(np.diff(x[order]) >= 0.0), "sorting by order key does not sort the values"
+    back = np.empty_like(x)
+    _from_keys(keys, back)
+    assert np.array_equal(back.view(np.int64), x.view(np.int64)), "from_order_key is not exact"
+    k0, km0 = keys[-8], keys[-7]
+    assert km0 < k0, "-0.0 must come just below +0.0"
+
+
+def test_integer_minimum_of_keys_is_the_minimum_and_vectorises():
+    rng = np.random.default_rng(8)
+    x = rng.uniform(-5.0, 5.0, 1001)
+    out = np.empty(1, dtype=np.float64)
+    _from_keys(np.array([_key_minimum(x)]), out)
+    assert out[0] == np.min(x), f"minimum by keys {out[0]}, NumPy {np.min(x)}"
+    ir = "".join(_key_minimum.inspect_llvm().values())
+    assert "x i64>" in ir, "the minimum over order keys did not vectorise (no vector of i64s)"

@@ -8,7 +8,6 @@ import numpy as np
 import pytest
 
 from slabsph.problems import slab
-from tests.helpers.runs import run_config
 
 #: Issue 3 tolerances.
 CENTRAL_TOL = 0.01        # central density change
