@@ -177,7 +177,16 @@ def range_max(a, lo, hi) -> float:
 
 @njit(cache=True, parallel=True)
 def add_into(out, a, b) -> None:
-    """``out[i] = a[i] + b[i]`` in parallel (``out`` may be ``a``): ``np.add`` runs on one
-    thread, 30-55 us at 5e4 elements."""
+    """``out[i] = a[i] + b[i]`` in parallel: ``np.add`` runs on one thread, 30-55 us at 5e4
+    elements. ``out`` should not be ``a`` (:func:`increase` is): an output that overlaps an
+    input fails LLVM's run-time overlap check and the loop runs unvectorised."""
     for i in prange(out.shape[0]):
         out[i] = a[i] + b[i]
+
+
+@njit(cache=True, parallel=True)
+def increase(out, b) -> None:
+    """``out[i] += b[i]`` in parallel (:func:`add_into` in place)."""
+    for i in prange(out.shape[0]):
+        out[i] += b[i]
+

@@ -27,7 +27,8 @@ from numba import njit, prange
 
 from . import vecmath
 from .physics.hydro import switched_alpha
-from .timestep import CHUNK, alfven_speed, keep_smaller, neutral_quotients, smallest
+from .timestep import (CHUNK, alfven_speed, keep_larger, limits_from_rates, neutral_rates,
+                       smallest)
 
 
 @njit(cache=True, inline="always")
@@ -87,41 +88,68 @@ def ion_corrector(z, v, v_start, B, dBdt, dBdt_start, dt, with_field):
             B[a] += half * (dBdt[a] - dBdt_start[a])
 
 
+@njit(cache=True, inline="always", fastmath=vecmath.CALLER_FASTMATH)
+def _close_chunk(i0, i1, scheme, kick, evolve_u, dt, inv_dt, have_history, switch, limits, v,
+                 acc, v_half, u, dudt, u_half, alpha, divv, divv_old, h, c, mu_max, B, rho):
+    """The closing pass over the particles ``[i0, i1)``: the order keys of their largest
+    :func:`slabsph.timestep.neutral_rates`."""
+    _, alpha_max, alpha_min, decay = switch
+    paper, beta_over_alpha, with_alfven = limits
+    half = 0.5 * dt
+    rate_c = vecmath.order_key(0.0)
+    rate_a = rate_c
+    for i_ in range(i0, i1):
+        i = np.uintp(i_)           # unsigned: no wrap-around test, so the loop vectorises
+        vi = v[i]
+        if kick:
+            vi = v_half[i] + half * acc[i]
+            v[i] = vi
+            if evolve_u:
+                u[i] = u_half[i] + half * dudt[i]
+        hinv = 1.0 / h[i]
+        a = alpha[i]
+        if scheme != 0:
+            a = switched_alpha(a, divv[i], divv_old[i], h[i], hinv, c[i], dt, inv_dt,
+                               have_history, scheme, alpha_max, alpha_min, decay)
+            alpha[i] = a
+        divv_old[i] = divv[i]
+        v_a = alfven_speed(B[i], rho[i]) if with_alfven else 0.0
+        r_c, r_a = neutral_rates(paper, hinv, vi, c[i], acc[i], a, beta_over_alpha, mu_max[i],
+                                 v_a)
+        rate_c = keep_larger(rate_c, r_c)
+        rate_a = keep_larger(rate_a, r_a)
+    return rate_c, rate_a
+
+
 @njit(cache=True, parallel=True, fastmath=vecmath.CALLER_FASTMATH)
 def _close_step(kick, evolve_u, dt, have_history, switch, limits, v, acc, v_half, u, dudt,
                 u_half, alpha, divv, divv_old, h, c, mu_max, B, rho):
-    """The closing pass of :func:`close_step`; returns the two time-step minima."""
-    scheme, alpha_max, alpha_min, decay = switch
-    paper, beta_over_alpha, with_alfven = limits
-    half = 0.5 * dt
+    """The closing pass of :func:`close_step`; returns the two time-step minima. The chunk
+    loop is compiled once per switch scheme, with the scheme a constant: where it is not,
+    the vectorised loop evaluates both schemes' branches (each with an ``exp``) for every
+    particle."""
+    scheme = switch[0]
+    inv_dt = 1.0 / dt if dt > 0.0 else 0.0
     n = v.shape[0]
     n_chunks = (n + CHUNK - 1) // CHUNK
     cour = np.empty(max(n_chunks, 1))
     accel = np.empty(max(n_chunks, 1))
     for k in prange(n_chunks):
-        best_c = vecmath.order_key(np.inf)
-        best_a = best_c
-        for i_ in range(k * CHUNK, min((k + 1) * CHUNK, n)):
-            i = np.uintp(i_)       # unsigned: no wrap-around test, so the loop vectorises
-            vi = v[i]
-            if kick:
-                vi = v_half[i] + half * acc[i]
-                v[i] = vi
-                if evolve_u:
-                    u[i] = u_half[i] + half * dudt[i]
-            a = alpha[i]
-            if scheme != 0:
-                a = switched_alpha(a, divv[i], divv_old[i], h[i], c[i], dt, have_history, scheme,
-                                   alpha_max, alpha_min, decay)
-                alpha[i] = a
-            divv_old[i] = divv[i]
-            v_a = alfven_speed(B[i], rho[i]) if with_alfven else 0.0
-            q_c, q_a = neutral_quotients(paper, h[i], vi, c[i], acc[i], a, beta_over_alpha,
-                                         mu_max[i], v_a)
-            best_c = keep_smaller(best_c, q_c)
-            best_a = keep_smaller(best_a, q_a)
-        cour[k] = vecmath.from_order_key(best_c)
-        accel[k] = vecmath.from_order_key(best_a)
+        i0 = k * CHUNK
+        i1 = min(i0 + CHUNK, n)
+        if scheme == 2:
+            keys = _close_chunk(i0, i1, 2, kick, evolve_u, dt, inv_dt, have_history, switch,
+                                limits, v, acc, v_half, u, dudt, u_half, alpha, divv, divv_old,
+                                h, c, mu_max, B, rho)
+        elif scheme == 1:
+            keys = _close_chunk(i0, i1, 1, kick, evolve_u, dt, inv_dt, have_history, switch,
+                                limits, v, acc, v_half, u, dudt, u_half, alpha, divv, divv_old,
+                                h, c, mu_max, B, rho)
+        else:
+            keys = _close_chunk(i0, i1, 0, kick, evolve_u, dt, inv_dt, have_history, switch,
+                                limits, v, acc, v_half, u, dudt, u_half, alpha, divv, divv_old,
+                                h, c, mu_max, B, rho)
+        cour[k], accel[k] = limits_from_rates(keys[0], keys[1])
     return smallest(cour, n_chunks), smallest(accel, n_chunks)
 
 
@@ -134,7 +162,7 @@ def close_step(ps, dt: float, kick: bool, evolve_u: bool, have_history: bool, sw
       ``alpha`` over ``dt`` (:func:`slabsph.physics.hydro.switched_alpha`; scheme 0: constant),
       and ``divv_old`` takes ``div v``, the history of the next step;
     * returns the time-step minima ``(min h / signal, min h / |a|)`` of the new state
-      (:func:`slabsph.timestep.neutral_quotients`, ``limits = (paper, beta/alpha,
+      (:func:`slabsph.timestep.neutral_rates`, ``limits = (paper, beta/alpha,
       with_alfven)``), for :func:`slabsph.timestep.neutral_step_size`.
     """
     scheme, alpha_max, alpha_min, decay = switch

@@ -39,14 +39,30 @@ def keep_smaller(best_key, q):
 
 
 @njit(cache=True, inline="always")
-def neutral_quotients(paper, h, v, c, acc, alpha, beta_over_alpha, mu_max, v_alfven):
-    """One neutral's ``(h / signal, h / |a|)``. ``paper``: the signal is ``|v|``; else
-    ``c + |v| + 1.2 (alpha c + beta mu_max) + v_A`` (``v_alfven`` 0 without a field)."""
+def keep_larger(best_key, r):
+    """A running maximum of ``r``, as :func:`keep_smaller` (start from ``order_key(0.0)``)."""
+    return max(best_key, vecmath.order_key(r))
+
+
+@njit(cache=True, inline="always")
+def neutral_rates(paper, hinv, v, c, acc, alpha, beta_over_alpha, mu_max, v_alfven):
+    """One neutral's ``(signal / h, |a| / h)``, the inverses of the quotients the time step
+    is the smallest of (``hinv = 1/h``: multiplications, not divisions). ``paper``: the
+    signal is ``|v|``; else ``c + |v| + 1.2 (alpha c + beta mu_max) + v_A`` (``v_alfven`` 0
+    without a field)."""
     if paper:
         signal = abs(v)
     else:
         signal = c + abs(v) + 1.2 * (alpha * c + beta_over_alpha * alpha * mu_max) + v_alfven
-    return h / max(signal, _TINY), h / max(abs(acc), _TINY)
+    return signal * hinv, abs(acc) * hinv
+
+
+@njit(cache=True, inline="always")
+def limits_from_rates(rate_c_key, rate_a_key):
+    """``(min h / signal, min h / |a|)`` from the order keys of the largest
+    :func:`neutral_rates` (infinite, or near it, where nothing limits)."""
+    return (1.0 / max(vecmath.from_order_key(rate_c_key), _TINY),
+            1.0 / max(vecmath.from_order_key(rate_a_key), _TINY))
 
 
 @njit(cache=True, inline="always")
@@ -57,24 +73,23 @@ def alfven_speed(B, rho):
 
 @njit(cache=True, parallel=True)
 def _neutral_limits(paper, h, v, c, acc, alpha, beta_over_alpha, mu_max, B, rho, with_alfven):
-    """``(min h / signal, min h / |a|)`` over the particles (chunked parallel minima of
-    :func:`neutral_quotients`, with the Alfven speed of ``B, rho`` ``with_alfven``)."""
+    """``(min h / signal, min h / |a|)`` over the particles (chunked parallel maxima of
+    :func:`neutral_rates`, with the Alfven speed of ``B, rho`` ``with_alfven``)."""
     n = h.shape[0]
     n_chunks = (n + CHUNK - 1) // CHUNK
     cour = np.empty(max(n_chunks, 1))       # (np.full and .min() would be parallel regions
     accel = np.empty(max(n_chunks, 1))      # of their own: explicit loops, see smallest)
     for k in prange(n_chunks):
-        best_c = vecmath.order_key(np.inf)
-        best_a = best_c
+        rate_c = vecmath.order_key(0.0)
+        rate_a = rate_c
         for i_ in range(k * CHUNK, min((k + 1) * CHUNK, n)):
             i = np.uintp(i_)       # unsigned: no wrap-around test, so the loop vectorises
             v_a = alfven_speed(B[i], rho[i]) if with_alfven else 0.0
-            q_c, q_a = neutral_quotients(paper, h[i], v[i], c[i], acc[i], alpha[i],
-                                         beta_over_alpha, mu_max[i], v_a)
-            best_c = keep_smaller(best_c, q_c)
-            best_a = keep_smaller(best_a, q_a)
-        cour[k] = vecmath.from_order_key(best_c)
-        accel[k] = vecmath.from_order_key(best_a)
+            r_c, r_a = neutral_rates(paper, 1.0 / h[i], v[i], c[i], acc[i], alpha[i],
+                                     beta_over_alpha, mu_max[i], v_a)
+            rate_c = keep_larger(rate_c, r_c)
+            rate_a = keep_larger(rate_a, r_a)
+        cour[k], accel[k] = limits_from_rates(rate_c, rate_a)
     return smallest(cour, n_chunks), smallest(accel, n_chunks)
 
 

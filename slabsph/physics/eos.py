@@ -47,9 +47,14 @@ class EquationOfState:
         g = eos_cfg.gamma
         return cls("isothermal", g, True, cs2, inv_mu, (g - 1.0) / (KB_OVER_MH * inv_mu))
 
+    @property
+    def kernel_constants(self) -> tuple[float, bool, float]:
+        """``(gamma, isothermal, cs2_iso)``, the arguments of :func:`pressure_and_sound_speed_at`."""
+        return self.gamma, self.isothermal, self.cs2_iso
+
     def pressure_and_sound_speed(self, rho, u, p_out, c_out):
         """Fill ``p_out`` and ``c_out`` (adiabatic sound speed; isothermal for that model)."""
-        eos_kernel(rho, u, self.gamma, self.isothermal, self.cs2_iso, p_out, c_out)
+        eos_kernel(rho, u, *self.kernel_constants, p_out, c_out)
 
     def temperature(self, u):
         """Temperature in K from the internal energy per unit mass (eq. 19 inverted)."""
@@ -74,17 +79,17 @@ class EquationOfState:
         return np.asarray(T, dtype=float) / self.kelvin_per_u
 
 
+@njit(cache=True, inline="always")
+def pressure_and_sound_speed_at(rho, u, gamma, isothermal, cs2_iso):
+    """``(p, c)`` of one particle (eqs. 18-19 or their simple forms): ``p = (gamma - 1) rho u``,
+    ``c = sqrt(gamma p / rho) = sqrt(gamma (gamma - 1) u)``; ``p = c_s^2 rho`` isothermal."""
+    if isothermal:
+        return cs2_iso * rho, np.sqrt(cs2_iso)
+    return (gamma - 1.0) * rho * u, np.sqrt(gamma * (gamma - 1.0) * u)
+
+
 @njit(cache=True, parallel=True)
 def eos_kernel(rho, u, gamma, isothermal, cs2_iso, p_out, c_out):
-    """Pressure and sound speed of every particle (eqs. 18-19 or their simple forms):
-    ``p = (gamma - 1) rho u``, ``c = sqrt(gamma p / rho) = sqrt(gamma (gamma - 1) u)``."""
-    c_iso = np.sqrt(cs2_iso)
-    g1 = gamma - 1.0
-    gg1 = gamma * g1
+    """Pressure and sound speed of every particle (:func:`pressure_and_sound_speed_at`)."""
     for i in prange(rho.shape[0]):
-        if isothermal:
-            p_out[i] = cs2_iso * rho[i]
-            c_out[i] = c_iso
-        else:
-            p_out[i] = g1 * rho[i] * u[i]
-            c_out[i] = np.sqrt(gg1 * u[i])
+        p_out[i], c_out[i] = pressure_and_sound_speed_at(rho[i], u[i], gamma, isothermal, cs2_iso)

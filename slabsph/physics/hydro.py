@@ -40,6 +40,7 @@ from ..arrays import range_max
 from ..kernels import (FASTMATH, NORM_1D, SUPPORT, h_terms_from_moments, m4_dshape_masked, m4_h_moments,
                        m4_h_moments_masked)
 from ..neighbours import offsets_cover
+from .eos import pressure_and_sound_speed_at
 
 
 @njit(cache=True, inline="always", fastmath=FASTMATH)
@@ -352,16 +353,45 @@ def density_h_kernel(z, m, v, first, last, eta, tol, max_iter, h, rho, omega, di
     return total, range_max(h_max, 0, n_chunks)
 
 
+@njit(cache=True, inline="always")
+def _pressure_terms_at(i, rho, u, omega, h, eos, ideal_mhd, b_per_rho, B, p_ext, p, c, hinv):
+    """Particle ``i`` of :func:`pressure_terms`: stores ``p, c, B, 1/h`` and returns the
+    momentum and first-law terms."""
+    gamma, isothermal, cs2_iso = eos
+    p_i, c[i] = pressure_and_sound_speed_at(rho[i], u[i], gamma, isothermal, cs2_iso)
+    p[i] = p_i
+    inv = 1.0 / (omega[i] * rho[i] * rho[i])
+    p_mag = 0.0
+    if ideal_mhd:
+        b = b_per_rho[i] * rho[i]
+        B[i] = b
+        p_mag = 0.5 * b * b
+    hinv[i] = 1.0 / h[i]
+    return (p_i + p_mag - p_ext) * inv, p_i * inv
+
+
 @njit(cache=True, parallel=True)
-def pressure_terms(p, B, with_field, omega, rho, h, p_ext, p_force_term, p_gas_term, hinv):
-    """``(p + B^2/2 - P_ext) / (Omega rho^2)`` (momentum, eq. 12), ``p / (Omega rho^2)``
-    (first law) and ``1 / h`` of every particle; ``B`` is read only ``with_field``."""
-    for i in prange(p.shape[0]):
-        inv = 1.0 / (omega[i] * rho[i] * rho[i])
-        p_mag = 0.5 * B[i] * B[i] if with_field else 0.0
-        p_force_term[i] = (p[i] + p_mag - p_ext) * inv
-        p_gas_term[i] = p[i] * inv
-        hinv[i] = 1.0 / h[i]
+def pressure_terms(rho, u, omega, h, eos, ideal_mhd, b_per_rho, B, p_ext, p, c, p_force_term,
+                   p_gas_term, hinv, gas_term):
+    """What the force sweep needs of every particle, once its density is known: ``p`` and
+    ``c`` (:func:`slabsph.physics.eos.pressure_and_sound_speed_at`, ``eos = (gamma,
+    isothermal, cs2_iso)``), the frozen-in field ``B = (B/rho) rho`` (``ideal_mhd``),
+    ``(p + B^2/2 - P_ext) / (Omega rho^2)`` (momentum, eq. 12), ``p / (Omega rho^2)`` (first
+    law; written ``gas_term``, else it is the first, and ``p_gas_term`` is not touched) and
+    ``1 / h``.
+
+    Two loops, not one with a condition on the store: LLVM checks at run time that the
+    arrays a vectorised loop stores to do not overlap those it reads, over the whole loop's
+    range, whether the store happens or not, and runs its scalar version where they may."""
+    n = rho.shape[0]
+    if gas_term:
+        for i in prange(n):
+            p_force_term[i], p_gas_term[i] = _pressure_terms_at(
+                i, rho, u, omega, h, eos, ideal_mhd, b_per_rho, B, p_ext, p, c, hinv)
+    else:
+        for i in prange(n):
+            p_force_term[i] = _pressure_terms_at(i, rho, u, omega, h, eos, ideal_mhd, b_per_rho,
+                                                 B, p_ext, p, c, hinv)[0]
 
 
 @njit(cache=True, inline="always", fastmath=FASTMATH)
@@ -535,10 +565,11 @@ def force_kernel(z, v, m, h, hinv, rho, c, alpha, p_force_term, p_gas_term, righ
 
 
 @njit(cache=True, inline="always")
-def switched_alpha(alpha, divv, divv_old, h, c, dt, have_history, scheme, alpha_max, alpha_min,
-                   decay):
-    """One particle's viscosity ``alpha`` advanced over ``dt`` (callers compile with
-    :data:`slabsph.vecmath.CALLER_FASTMATH`).
+def switched_alpha(alpha, divv, divv_old, h, hinv, c, dt, inv_dt, have_history, scheme,
+                   alpha_max, alpha_min, decay):
+    """One particle's viscosity ``alpha`` advanced over ``dt`` (``hinv = 1/h``, ``inv_dt =
+    1/dt``, 0 for ``dt = 0``: multiplications, as divisions cost a loop more than anything
+    else in it; callers compile with :data:`slabsph.vecmath.CALLER_FASTMATH`).
 
     ``scheme`` 1: Morris & Monaghan (1997), ``dalpha/dt = -(alpha - alpha_min)/tau
     + max(-div v, 0)(alpha_max - alpha)`` integrated exactly for frozen coefficients.
@@ -546,7 +577,7 @@ def switched_alpha(alpha, divv, divv_old, h, c, dt, have_history, scheme, alpha_
     ``A = max(-d(div v)/dt, 0)`` from time differencing; alpha jumps up to ``alpha_loc`` and
     otherwise decays towards it on ``tau = h / (decay c)``. ``tau`` uses the local sound speed.
     """
-    inv_tau = decay * c / h                # 1 / tau; 0 (no decay) where c = 0
+    inv_tau = decay * c * hinv             # 1 / tau; 0 (no decay) where c = 0
     if scheme == 1:
         src = max(-divv, 0.0)
         rate = inv_tau + src
@@ -555,7 +586,7 @@ def switched_alpha(alpha, divv, divv_old, h, c, dt, have_history, scheme, alpha_
     else:
         a_src = 0.0
         if have_history and dt > 0.0:
-            a_src = max(-(divv - divv_old) / dt, 0.0)
+            a_src = max(-(divv - divv_old) * inv_dt, 0.0)
         # shocks also show up as strong convergence: keep alpha high where div v << 0
         hs = 2.0 * h
         loc = alpha_max * hs * hs * a_src / (hs * hs * a_src + c * c) if a_src > 0.0 else 0.0

@@ -1,6 +1,6 @@
 """Derivative evaluation of the neutral fluid: one place for the order of the sweeps.
 
-sort -> ghosts -> density and h (eq. 3) -> equation of state and magnetic pressure
+sort -> ghosts -> density and h (eq. 3) -> equation of state, magnetic and pressure terms
 -> pressure, viscosity and energy sums (eq. 12, SPEC section 3) -> boundary-band
 extrapolation (free slab) -> slab gravity (eq. 17).
 
@@ -31,6 +31,9 @@ from ..kernels import SUPPORT
 from ..neighbours import support_reach
 from . import gravity, hydro
 from .cooling import add_energy_sources
+
+#: A stand-in for an array argument a kernel is told not to touch.
+_NO_ARRAY = np.empty(0)
 
 _SWITCH_CODES = {"constant": 0, "morris_monaghan": 1, "cullen_dehnen": 2}
 
@@ -77,6 +80,7 @@ class NeutralHydro:
         self.layout = None
         self.h_max = 0.0                   # the largest h of the last density solve
         self._extended_zvm = None
+        self._extended_pressure = None
         self._zero_B = None                # the B array last zeroed (nothing else writes it)
         self._work = arrays.WorkBuffers()
 
@@ -91,13 +95,13 @@ class NeutralHydro:
         extra = coupling(ps, self.layout) if coupling is not None else None
         self.forces(ps)
         if extra is not None:
-            arrays.add_into(ps.acc, ps.acc, extra)
+            arrays.increase(ps.acc, extra)
         if self.boundary.kind == "extrapolate":
             self.extrapolate_boundary_rates(ps)
         if self.G > 0.0:
             gravity.slab_gravity(ps.z, ps.m, self.G, self.boundary.periodic, self.boundary.length,
                                  ps.grav)
-            arrays.add_into(ps.acc, ps.acc, ps.grav)
+            arrays.increase(ps.acc, ps.grav)
         else:
             ps.grav[:] = 0.0
         if self.cooling is not None:
@@ -145,27 +149,40 @@ class NeutralHydro:
         self.layout = lay
         self.h_max = h_max
         self._extended_zvm = (z, v, m)
-        self.eos.pressure_and_sound_speed(ps.rho, ps.u, ps.p, ps.c)
-        if self.ideal_mhd:
-            np.multiply(ps.b_per_rho, ps.rho, out=ps.B)
-        elif ps.B is not self._zero_B:     # no field: zeroed once per array, not every step
-            ps.B[:] = 0.0
+        self._pressure_terms(ps, lay)
+
+    def _pressure_terms(self, ps, lay) -> None:
+        """The equation of state, the frozen-in field (ideal MHD) and the pressure terms of the
+        force sweep (:func:`slabsph.physics.hydro.pressure_terms`), these straight into the
+        real slots of their extended arrays. Without a field or an external pressure the
+        momentum and the first law take the same term, one array."""
+        n_ext = lay.n_ext
+        p_force, hinv = self._work.many(("p_force_ext", "hinv_ext"), n_ext)
+        gas_term = self.ideal_mhd or self.p_ext != 0.0
+        p_gas = self._work.get("p_gas_ext", n_ext) if gas_term else p_force
+        real = slice(lay.first, lay.last)
+        # (not p_force twice: an output that overlaps another fails LLVM's run-time overlap
+        # check, and the loop runs its scalar version, 4x slower)
+        hydro.pressure_terms(ps.rho, ps.u, ps.omega, ps.h, self.eos.kernel_constants,
+                             self.ideal_mhd, ps.b_per_rho, ps.B, self.p_ext, ps.p, ps.c,
+                             p_force[real], p_gas[real] if gas_term else _NO_ARRAY, hinv[real],
+                             gas_term)
+        if not self.ideal_mhd and ps.B is not self._zero_B:
+            ps.B[:] = 0.0                  # no field: zeroed once per array, not every step
             self._zero_B = ps.B
+        self._extended_pressure = (p_force, p_gas, hinv)
 
     # -- forces --------------------------------------------------------------------
     def forces(self, ps) -> None:
         """Pressure + viscous acceleration and du/dt, right after :meth:`density` (whose
-        layout and extended positions, velocities and masses it uses)."""
+        layout, extended positions, velocities and masses, and pressure terms it uses)."""
         lay = self.layout
         prm = self.params
         n_ext = lay.n_ext
         z, v, m = self._extended_zvm
-        # the pressure terms go straight into the real slots of their extended arrays
-        p_force, p_gas, hinv = self._work.many(("p_force_ext", "p_gas_ext", "hinv_ext"), n_ext)
-        real = slice(lay.first, lay.last)
-        hydro.pressure_terms(ps.p, ps.B, self.ideal_mhd, ps.omega, ps.rho, ps.h, self.p_ext,
-                             p_force[real], p_gas[real], hinv[real])
-        lay.fill_ghosts((p_force, p_gas, hinv), (SCALAR,) * 3)
+        p_force, p_gas, hinv = self._extended_pressure
+        distinct = (p_force, hinv) if p_gas is p_force else (p_force, p_gas, hinv)
+        lay.fill_ghosts(distinct, (SCALAR,) * len(distinct))
         h, rho, c, alpha = lay.extended((ps.h, ps.rho, ps.c, ps.alpha), (SCALAR,) * 4,
                                         self._work.many(("h_ext", "rho_ext", "c_ext", "alpha_ext"), n_ext))
         ext = (h, hinv, rho, c, alpha, p_force, p_gas)
