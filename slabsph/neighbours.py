@@ -109,13 +109,35 @@ def offsets_cover(z, h, h_first, lo, hi, width, mutual, right_reach, left_reach)
 _SCAN_CHUNK = 4096
 
 
+@njit(cache=True, inline="always")
+def _monotone_reaches(z, h, lo, hi, right_reach, left_reach):
+    """Fill ``right_reach[j] = z_j + 2 h_j`` and ``left_reach[j] = z_j - 2 h_j`` over ``[lo,
+    hi)``, and return whether both are non-decreasing there: then they are the running
+    maximum and minimum of :func:`support_reach` within the chunk. Vectorises (unsigned
+    indices, a count of the descents)."""
+    descents = 0
+    for j in range(lo, hi):
+        ju = np.uintp(j)
+        right = z[ju] + SUPPORT * h[ju]
+        left = z[ju] - SUPPORT * h[ju]
+        right_reach[ju] = right
+        left_reach[ju] = left
+        if j > lo:
+            before = ju - np.uintp(1)
+            descents += 1 if (right < z[before] + SUPPORT * h[before]
+                              or left < z[before] - SUPPORT * h[before]) else 0
+    return descents == 0
+
+
 @njit(cache=True, parallel=True)
 def support_reach(z, h, right_reach, left_reach):
     """Running maximum of ``z_j + 2 h_j`` from the left and minimum of ``z_j - 2 h_j`` from
     the right over sorted particles: no particle left of ``j`` reaches past
     ``right_reach[j]``, none right of ``j`` below ``left_reach[j]``.
 
-    A parallel scan: each chunk scans its own particles, a short serial pass carries the
+    A parallel scan: each chunk scans its own particles (where the supports' ends are in
+    order, as wherever ``|dh/dz| < 1/2``, the scan is the ends themselves, found by one
+    vectorised pass: :func:`_monotone_reaches`), a short serial pass carries the
     extrema of the chunks before (after) each chunk, and a second parallel pass applies them
     where they change anything (maxima and minima are exact, so the result is that of one
     serial scan)."""
@@ -124,14 +146,15 @@ def support_reach(z, h, right_reach, left_reach):
     for ch in prange(n_chunks):
         lo = ch * _SCAN_CHUNK
         hi = min(lo + _SCAN_CHUNK, n)
-        run = -np.inf
-        for j in range(lo, hi):
-            run = max(run, z[j] + SUPPORT * h[j])
-            right_reach[j] = run
-        run = np.inf
-        for j in range(hi - 1, lo - 1, -1):
-            run = min(run, z[j] - SUPPORT * h[j])
-            left_reach[j] = run
+        if not _monotone_reaches(z, h, lo, hi, right_reach, left_reach):
+            run = -np.inf
+            for j in range(lo, hi):
+                run = max(run, z[j] + SUPPORT * h[j])
+                right_reach[j] = run
+            run = np.inf
+            for j in range(hi - 1, lo - 1, -1):
+                run = min(run, z[j] - SUPPORT * h[j])
+                left_reach[j] = run
     from_left = np.empty(n_chunks)
     from_right = np.empty(n_chunks)
     run = -np.inf

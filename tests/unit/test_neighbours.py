@@ -87,14 +87,22 @@ def test_number_density_h_keeps_the_neighbour_number():
     assert err < 1e-5, f"number density off by {err:.2e}"
 
 
+@pytest.mark.parametrize("profile", ["random", "smooth"])
 @pytest.mark.parametrize("n", [1, 7, _SCAN_CHUNK, 2 * _SCAN_CHUNK + 5])
-def test_support_reach_is_the_running_extremum(n):
-    """The parallel chunked scan against NumPy's running maximum and minimum, exactly, with
-    a few wide supports so that the extrema cross chunk ends."""
+def test_support_reach_is_the_running_extremum(n, profile):
+    """The parallel chunked scan against NumPy's running maximum and minimum, exactly:
+    random smoothing lengths with a few wide supports, so that the extrema cross chunk ends
+    (the scanned chunks), and a smooth profile with one wide support (the chunks whose
+    supports' ends are in order, but for one)."""
     rng = np.random.default_rng(n)
-    z = np.sort(rng.uniform(0.0, 1.0, n))
-    h = 1e-4 * rng.uniform(0.5, 1.5, n)
-    h[rng.integers(0, n, size=3)] = 0.3
+    if profile == "random":
+        z = np.sort(rng.uniform(0.0, 1.0, n))
+        h = 1e-4 * rng.uniform(0.5, 1.5, n)
+        h[rng.integers(0, n, size=3)] = 0.3
+    else:
+        z = np.linspace(0.0, 1.0, n) + 0.01 / max(n, 1) * rng.uniform(-1.0, 1.0, n)
+        h = 1.2 / max(n, 1) * (1.0 + 0.3 * np.sin(6.0 * z))
+        h[n // 2] *= 20.0
     right, left = np.empty(n), np.empty(n)
     support_reach(z, h, right, left)
     want_right = np.maximum.accumulate(z + 2.0 * h)
