@@ -88,6 +88,15 @@ def m4_h_moments_masked(q):
 
 
 @njit(cache=True, inline="always")
+def m4_shape_masked(q):
+    """``w(q)`` for any ``q >= 0`` (zero from ``q = 2``), branch-free (see
+    :func:`m4_h_moments_masked`)."""
+    a = max(2.0 - q, 0.0)
+    b = max(1.0 - q, 0.0)
+    return 0.25 * a * a * a - b * b * b
+
+
+@njit(cache=True, inline="always")
 def m4_dshape_masked(q):
     """``w'(q)`` for any ``q >= 0`` (zero from ``q = 2``), branch-free (see
     :func:`m4_h_moments_masked`)."""

@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
-from ..kernels import FASTMATH, NORM_1D, SUPPORT, m4_dshape_masked, m4_shape
+from ..kernels import FASTMATH, NORM_1D, SUPPORT, m4_dshape_masked, m4_shape, m4_shape_masked
 from ..neighbours import search_from, searched_ranges, support_reach, window_run
 from .hydro import SWEEP_CHUNK, monaghan_pi_slope
 
@@ -165,17 +165,44 @@ def shepard_interpolate(zt, ht, first, last, zs, hinv_s, vol, fs, lo, hi, out):
         out[t] = num / den if den > 0.0 else np.nan
 
 
+@njit(cache=True, inline="always", fastmath=FASTMATH)
+def _gather_offsets(z, h, w, lo, hi, out):
+    """:func:`gather_sum` for the targets ``[lo, hi)`` from themselves and their neighbours
+    ``a -+ 1, 2`` (masked kernel: the loop over the targets vectorises)."""
+    for a in range(lo, hi):
+        au = np.uintp(a)
+        zi = z[au]
+        hinv_a = 1.0 / h[au]
+        acc = w[au]                        # w(0) = 1
+        for d in (1, 2):
+            off = np.uintp(d)
+            acc += (w[au - off] * m4_shape_masked((zi - z[au - off]) * hinv_a)
+                    + w[au + off] * m4_shape_masked((z[au + off] - zi) * hinv_a))
+        out[au] = NORM_1D * hinv_a * acc
+
+
 @njit(cache=True, parallel=True, fastmath=FASTMATH)
 def gather_sum(z, h, first, last, w, lo, hi, out):
-    """``out_a = sum_b w_b W(|z_ab|, h_a)``: the ion summation density of eq. (6) (w = m)."""
-    for a in prange(first, last):
-        acc = 0.0
-        hinv_a = 1.0 / h[a]
-        for b in range(lo[a], hi[a]):
-            q = abs(z[a] - z[b]) * hinv_a
-            if q < SUPPORT:
-                acc += w[b] * m4_shape(q)[0]
-        out[a] = NORM_1D * hinv_a * acc
+    """``out_a = sum_b w_b W(|z_ab|, h_a)``: the ion summation density of eq. (6) (w = m).
+    The targets of a chunk whose ranges reach at most two places (:func:`_offset_run`) sum
+    those offsets in a vectorised pass, the others their ranges."""
+    n = z.shape[0]
+    n_chunks = (last - first + SWEEP_CHUNK - 1) // SWEEP_CHUNK
+    for ch in prange(n_chunks):
+        i0 = first + ch * SWEEP_CHUNK
+        i1 = min(i0 + SWEEP_CHUNK, last)
+        lo_v, hi_v = _offset_run(lo, hi, i0, i1, n)
+        _gather_offsets(z, h, w, lo_v, hi_v, out)
+        for a in range(i0, i1):
+            if lo_v <= a < hi_v:
+                continue
+            acc = 0.0
+            hinv_a = 1.0 / h[a]
+            for b in range(lo[a], hi[a]):
+                q = abs(z[a] - z[b]) * hinv_a
+                if q < SUPPORT:
+                    acc += w[b] * m4_shape(q)[0]
+            out[a] = NORM_1D * hinv_a * acc
 
 
 @njit(cache=True, inline="always")

@@ -1,5 +1,5 @@
-"""The ion drift and induction sums (``ambipolar.drift_kernel``, ``induction_kernel``)
-against direct sums over all pairs.
+"""The ion drift, induction and summation-density sums (``ambipolar.drift_kernel``,
+``induction_kernel``, ``gather_sum``) against direct sums over all pairs.
 
 The reference is written from the docstrings' equations, independently of the kernels:
 for every ion it loops over all others, keeps the pairs with ``|z_ab| < 2 max(h_a, h_b)``
@@ -14,9 +14,9 @@ import numpy as np
 import pytest
 
 from slabsph.neighbours import pair_ranges
-from slabsph.physics.ambipolar import drift_kernel, induction_kernel
+from slabsph.physics.ambipolar import drift_kernel, gather_sum, induction_kernel
 from slabsph.physics.hydro import SWEEP_CHUNK
-from tests.helpers.analytic import m4_dwdr
+from tests.helpers.analytic import m4_dwdr, m4_w
 
 ALPHA, BETA, EPS = 1.0, 2.0, 0.01
 
@@ -114,6 +114,18 @@ def test_induction_matches_all_pairs(ions, correct):
     induction_kernel(z, 1.0 / h, m / rho, B, v, lo, hi, 0, n, correct, out)
     err = _err(out, ref["dbdt"])
     assert err < 1e-12, f"induction rate differs from the all-pairs sum by {err:.2e}"
+
+
+def test_summation_density_matches_all_pairs(ions):
+    """Eq. (6), ``sum_b m_b W(|z_ab|, h_a)``, by ``gather_sum`` (vectorised fixed offsets
+    and range sums) against the sum over all ions."""
+    (z, h, m, rho, B, v, c), lo, hi = ions
+    n = z.shape[0]
+    want = np.array([np.sum(m * m4_w(np.abs(z[a] - z), h[a])) for a in range(n)])
+    got = np.zeros(n)
+    gather_sum(z, h, 0, n, m, lo, hi, got)
+    err = _err(got, want)
+    assert err < 1e-13, f"summation density differs from the all-pairs sum by {err:.2e}"
 
 
 @pytest.mark.parametrize("npts", [3, 4, 5])
