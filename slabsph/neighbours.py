@@ -339,15 +339,18 @@ def _number_window_sums(zt_, zs, s, hinv, width):
 
 
 @njit(cache=True, inline="always", fastmath=FASTMATH)
-def _number_pass(zt, zs, h, start, t0, t1, eta, accept, width, n_out, n_iter):
+def _number_pass(zt, zs, h, start, t0, t1, eta, accept, width, self_sources, n_out, n_iter):
     """One vectorised Halley iteration of every target of ``[t0, t1)`` over its window:
     converged targets (correction below ``accept h``) take the corrected ``h`` and
-    ``n_iter = 1``, the others ``h`` takes the Halley step and ``n_iter = -1`` (pending)."""
+    ``n_iter = 1``, the others ``h`` takes the Halley step and ``n_iter = -1`` (pending).
+    ``self_sources`` (a constant): the sources are the targets and ``start[t] = t``, so the
+    windows are contiguous loads, not gathers."""
     for t in range(t0, t1):
         tu = np.uintp(t)           # unsigned indices: no wrap-around test, so it vectorises
         ht = h[tu]
         hinv = 1.0 / ht
-        s_w, s_h, s_hh = _number_window_sums(zt[tu], zs, np.uintp(start[tu]), hinv, width)
+        s = tu if self_sources else np.uintp(start[tu])
+        s_w, s_h, s_hh = _number_window_sums(zt[tu], zs, s, hinv, width)
         hnew = _halley_number_h(ht, hinv, eta, s_w, s_h, s_hh)
         ok = abs(hnew - ht) < accept * ht
         h[tu] = hnew
@@ -416,7 +419,8 @@ def window_run(zt, ht, zs, right_reach, left_reach, start, t0, t1, w_min, w_max)
 
 
 @njit(cache=True, parallel=True)
-def number_density_h(zt, zs, first, last, h, eta, tol, max_iter, n_out, n_iter, start):
+def number_density_h(zt, zs, first, last, h, eta, tol, max_iter, n_out, n_iter, start,
+                     self_sources=False):
     """Solve ``h_t = eta / n_t`` with ``n_t = sum_s W(|z_t - z_s|, h_t)`` for targets
     ``first <= t < last`` against sorted sources (which may be the targets themselves).
 
@@ -435,6 +439,11 @@ def number_density_h(zt, zs, first, last, h, eta, tol, max_iter, n_out, n_iter, 
     vectorised pass over that window (:func:`_number_pass`); targets left pending, and the
     others, walk (:func:`_number_walk`). ``n_iter[t]`` counts the iterations, -1 where the solve failed;
     returns the number of failed solves.
+
+    ``self_sources``: the sources are the targets (``zt`` is ``zs``). Each target is then its
+    own start (``start[t] = t``: the walks and windows need a source at or right of the
+    target, not the first), found without searches, and the window pass loads its sources
+    contiguously instead of gathering them.
     """
     n_targets = last - first
     n_chunks = (n_targets + _NUMBER_CHUNK - 1) // _NUMBER_CHUNK
@@ -445,16 +454,25 @@ def number_density_h(zt, zs, first, last, h, eta, tol, max_iter, n_out, n_iter, 
     for c in prange(n_chunks):
         t0 = first + c * _NUMBER_CHUNK
         t1 = min(t0 + _NUMBER_CHUNK, last)
-        s = np.searchsorted(zs, zt[t0], side="left")
-        start[t0] = s
-        for t in range(t0 + 1, t1):
-            s = search_from(zs, zt[t], s, False)
-            start[t] = s
+        if self_sources:
+            for t in range(t0, t1):
+                start[t] = t
+        else:
+            s = np.searchsorted(zs, zt[t0], side="left")
+            start[t0] = s
+            for t in range(t0 + 1, t1):
+                s = search_from(zs, zt[t], s, False)
+                start[t] = s
         p0, p1, width = window_run(zt, h, zs, zs, zs, start, t0, t1, 3, 4)
-        if width == 3:
-            _number_pass(zt, zs, h, start, p0, p1, eta, accept, 3, n_out, n_iter)
+        if self_sources:
+            if width == 3:
+                _number_pass(zt, zs, h, start, p0, p1, eta, accept, 3, True, n_out, n_iter)
+            elif width == 4:
+                _number_pass(zt, zs, h, start, p0, p1, eta, accept, 4, True, n_out, n_iter)
+        elif width == 3:
+            _number_pass(zt, zs, h, start, p0, p1, eta, accept, 3, False, n_out, n_iter)
         elif width == 4:
-            _number_pass(zt, zs, h, start, p0, p1, eta, accept, 4, n_out, n_iter)
+            _number_pass(zt, zs, h, start, p0, p1, eta, accept, 4, False, n_out, n_iter)
         failed[c] = _number_walks(zt, zs, t0, t1, p0, p1, start, h, eta, accept, max_iter,
                                   n_out, n_iter)
     total = 0

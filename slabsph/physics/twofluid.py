@@ -73,11 +73,11 @@ class TwoFluidParams:
 
 def _solve_h(zt, zs, first, last, h, prm, what, work, start):
     """The number-density h of targets among sources (``start`` takes each target's first
-    source at or right of it)."""
+    source at or right of it; the targets themselves where ``zs`` is ``zt``)."""
     n_out = work.get("solve_n", zt.shape[0])
     it = work.get("solve_it", zt.shape[0], np.int64)
     if number_density_h(zt, zs, first, last, h, prm.eta, prm.h_tol, prm.h_max_iter, n_out, it,
-                        start):
+                        start, zs is zt):
         bad = first + int(np.argmin(it[first:last]))
         raise SmoothingLengthError(f"{what}: smoothing length did not converge at z = {zt[bad]:.6g}")
 

@@ -172,3 +172,12 @@ def test_number_density_h_at_free_ends_trims_the_vectorised_run():
     (p0, p1, w0), (q0, q1, w1) = runs
     assert w0 > 0 and 0 < p0 and p1 == _CHUNK, f"first chunk's vectorised run {runs[0]}"
     assert w1 > 0 and q0 == n - _CHUNK and q1 < n, f"last chunk's vectorised run {runs[1]}"
+    # told that the sources are the targets, the solve takes them as their own starts and
+    # loads the windows contiguously: the same arithmetic, so the same h to the bit
+    h_self = np.full(n, 1.2)
+    h_general = h_self.copy()
+    for _ in range(2):
+        number_density_h(z, z, 0, n, h_self, 1.2, 1e-8, 50, dens, it, start, True)
+        number_density_h(z, z, 0, n, h_general, 1.2, 1e-8, 50, dens, it, start, False)
+    assert np.array_equal(h_self, h_general), \
+        f"self-source solve differs by {np.max(np.abs(h_self / h_general - 1.0)):.2e}"
