@@ -339,23 +339,33 @@ def _number_window_sums(zt_, zs, s, hinv, width):
 
 
 @njit(cache=True, inline="always", fastmath=FASTMATH)
-def _number_pass(zt, zs, h, start, t0, t1, eta, accept, width, self_sources, n_out, n_iter):
+def _number_pass(zt, zs, h, start, t0, t1, eta, accept, width, contiguous, shift, n_out,
+                 n_iter):
     """One vectorised Halley iteration of every target of ``[t0, t1)`` over its window:
     converged targets (correction below ``accept h``) take the corrected ``h`` and
     ``n_iter = 1``, the others ``h`` takes the Halley step and ``n_iter = -1`` (pending).
-    ``self_sources`` (a constant): the sources are the targets and ``start[t] = t``, so the
+    ``contiguous`` (a constant): ``start[t] = t + shift`` for all these targets, so the
     windows are contiguous loads, not gathers."""
     for t in range(t0, t1):
         tu = np.uintp(t)           # unsigned indices: no wrap-around test, so it vectorises
         ht = h[tu]
         hinv = 1.0 / ht
-        s = tu if self_sources else np.uintp(start[tu])
+        s = np.uintp(t + shift) if contiguous else np.uintp(start[tu])
         s_w, s_h, s_hh = _number_window_sums(zt[tu], zs, s, hinv, width)
         hnew = _halley_number_h(ht, hinv, eta, s_w, s_h, s_hh)
         ok = abs(hnew - ht) < accept * ht
         h[tu] = hnew
         n_out[tu] = eta / hnew
         n_iter[tu] = 1 if ok else -1
+
+
+@njit(cache=True, inline="always")
+def _shifted_by(start, t0, t1, shift):
+    """Whether ``start[t] = t + shift`` for every ``t`` of ``[t0, t1)`` (vectorises)."""
+    off = 0
+    for t in range(t0, t1):
+        off += 0 if start[np.uintp(t)] - t == shift else 1
+    return off == 0
 
 
 @njit(cache=True, inline="always", fastmath=FASTMATH)
@@ -440,10 +450,12 @@ def number_density_h(zt, zs, first, last, h, eta, tol, max_iter, n_out, n_iter, 
     others, walk (:func:`_number_walk`). ``n_iter[t]`` counts the iterations, -1 where the solve failed;
     returns the number of failed solves.
 
-    ``self_sources``: the sources are the targets (``zt`` is ``zs``). Each target is then its
-    own start (``start[t] = t``: the walks and windows need a source at or right of the
-    target, not the first), found without searches, and the window pass loads its sources
-    contiguously instead of gathering them.
+    Where every target of the vectorised run has its start the same number of places along
+    (``start[t] = t + shift``: the targets themselves, or two species that alternate, as
+    the seed slab's ions and neutrals do), the pass loads the windows contiguously instead
+    of gathering them. ``self_sources``: the sources are the targets (``zt`` is ``zs``); each
+    target is then its own start (the walks and windows need a source at or right of the
+    target, not the first), found without searches.
     """
     n_targets = last - first
     n_chunks = (n_targets + _NUMBER_CHUNK - 1) // _NUMBER_CHUNK
@@ -464,15 +476,16 @@ def number_density_h(zt, zs, first, last, h, eta, tol, max_iter, n_out, n_iter, 
                 s = search_from(zs, zt[t], s, False)
                 start[t] = s
         p0, p1, width = window_run(zt, h, zs, zs, zs, start, t0, t1, 3, 4)
-        if self_sources:
+        shift = start[p0] - p0 if p1 > p0 else 0
+        if _shifted_by(start, p0, p1, shift):
             if width == 3:
-                _number_pass(zt, zs, h, start, p0, p1, eta, accept, 3, True, n_out, n_iter)
+                _number_pass(zt, zs, h, start, p0, p1, eta, accept, 3, True, shift, n_out, n_iter)
             elif width == 4:
-                _number_pass(zt, zs, h, start, p0, p1, eta, accept, 4, True, n_out, n_iter)
+                _number_pass(zt, zs, h, start, p0, p1, eta, accept, 4, True, shift, n_out, n_iter)
         elif width == 3:
-            _number_pass(zt, zs, h, start, p0, p1, eta, accept, 3, False, n_out, n_iter)
+            _number_pass(zt, zs, h, start, p0, p1, eta, accept, 3, False, 0, n_out, n_iter)
         elif width == 4:
-            _number_pass(zt, zs, h, start, p0, p1, eta, accept, 4, False, n_out, n_iter)
+            _number_pass(zt, zs, h, start, p0, p1, eta, accept, 4, False, 0, n_out, n_iter)
         failed[c] = _number_walks(zt, zs, t0, t1, p0, p1, start, h, eta, accept, max_iter,
                                   n_out, n_iter)
     total = 0

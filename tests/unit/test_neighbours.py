@@ -117,11 +117,15 @@ def _brute_number_density(zt, zs, h):
     return np.array([np.sum(m4_w(np.abs(zt[t] - zs), h[t])) for t in range(zt.size)])
 
 
-@pytest.mark.parametrize("jitter, clustered", [(0.1, False), (0.4, False), (0.1, True)])
-def test_number_density_h_solves_against_direct_sums(jitter, clustered):
+@pytest.mark.parametrize("jitter, clustered, alternating",
+                         [(0.1, False, False), (0.4, False, False), (0.1, True, False),
+                          (0.1, False, True)])
+def test_number_density_h_solves_against_direct_sums(jitter, clustered, alternating):
     """Cross-species solve (targets between the sources) on a jittered lattice: both the
-    vectorised window pass (regular spacing, several chunks) and the walks (clustered
-    sources: windows too narrow) give ``h n(h) = eta`` with ``n`` summed directly."""
+    vectorised window pass (regular spacing, several chunks; with ``alternating`` targets
+    and sources, each target's start the same number of places along, its contiguous form)
+    and the walks (clustered sources: windows too narrow) give ``h n(h) = eta`` with ``n``
+    summed directly."""
     from slabsph.neighbours import _NUMBER_CHUNK as _CHUNK, number_density_h
 
     rng = np.random.default_rng(int(jitter * 10) + clustered)
@@ -131,6 +135,8 @@ def test_number_density_h_solves_against_direct_sums(jitter, clustered):
         spacing[ns // 3:ns // 2] = 0.3     # 3 times denser: the guesses' windows are too narrow
     zs = np.cumsum(spacing) + jitter * spacing * rng.uniform(-0.5, 0.5, ns)
     zt = np.sort(rng.uniform(zs[10], zs[-10], 2 * _CHUNK + 17))
+    if alternating:
+        zt = 0.5 * (zs[10:-10] + zs[11:-9])
     h = np.full(zt.size, 1.2) * rng.uniform(0.97, 1.03, zt.size)
     dens = np.empty(zt.size)
     it = np.zeros(zt.size, dtype=np.int64)
@@ -144,6 +150,8 @@ def test_number_density_h_solves_against_direct_sums(jitter, clustered):
         err = np.max(np.abs(h * direct / 1.2 - 1.0))
         assert err < 1e-8, f"h n(h) / eta - 1 up to {err:.2e} ({guess})"
         assert np.allclose(dens, 1.2 / h, rtol=1e-15)
+    if alternating:
+        assert np.all(start == np.arange(zt.size) + 11), "alternating species: start = t + 11"
     # from the previous h one iteration converges: the vectorised pass where the spacing is
     # regular, which then decides the result (the chunks around the denser stretch walk)
     one = np.mean(it == 1)
