@@ -84,13 +84,15 @@ def search_from(a, x, k, right):
 
 
 @njit(cache=True, inline="always", fastmath=FASTMATH)
-def offsets_cover(z, h, h_first, lo, hi, width, mutual, right_reach, left_reach):
+def offsets_cover(z, h, h_first, lo, hi, width, mutual, right_reach, left_reach,
+                  own_reach=False):
     """Whether every neighbour of every particle ``i`` in ``[lo, hi)`` of sorted ``z`` is at
     most ``width`` places away: the particles ``i -+ (width + 1)`` are outside the support
     ``2 h_i`` (``h[i - h_first]``) and, with ``mutual`` (pairs with ``|z_ij| < 2 max(h_i,
     h_j)``), no particle from there outwards reaches back to ``z_i`` (the running reaches of
-    :func:`support_reach`, ``h_first = 0``). As ``z`` is sorted, nothing farther can be a
-    neighbour then. Needs ``lo > width`` and ``hi < len(z) - width - 1``; branch-free, so
+    :func:`support_reach`, ``h_first = 0``; ``own_reach``, a constant: the supports' ends are
+    in order, :func:`supports_in_order`, and each is its own reach). As ``z`` is sorted,
+    nothing farther can be a neighbour then. Needs ``lo > width`` and ``hi < len(z) - width - 1``; branch-free, so
     the check vectorises."""
     bad = 0
     d = np.uintp(width + 1)
@@ -99,7 +101,10 @@ def offsets_cover(z, h, h_first, lo, hi, width, mutual, right_reach, left_reach)
         zi = z[iu]
         radius = SUPPORT * h[iu - np.uintp(h_first)]
         outside = z[iu + d] - zi >= radius and zi - z[iu - d] >= radius
-        if mutual:
+        if mutual and own_reach:
+            outside = (outside and z[iu + d] - SUPPORT * h[iu + d] >= zi
+                       and z[iu - d] + SUPPORT * h[iu - d] <= zi)
+        elif mutual:
             outside = outside and left_reach[iu + d] >= zi and right_reach[iu - d] <= zi
         bad += 0 if outside else 1
     return bad == 0
@@ -107,6 +112,29 @@ def offsets_cover(z, h, h_first, lo, hi, width, mutual, right_reach, left_reach)
 
 #: Particles per parallel chunk of :func:`support_reach`.
 _SCAN_CHUNK = 4096
+
+
+@njit(cache=True, parallel=True)
+def supports_in_order(z, h) -> bool:
+    """Whether both ends ``z_j -+ 2 h_j`` of the supports are non-decreasing along sorted
+    particles (wherever ``|dh/dz| < 1/2``): then each is its own running extremum of
+    :func:`support_reach`, and the sweeps read them from ``z`` and ``h`` instead of arrays of
+    reaches (two streams fewer through memory). Parallel chunks of one vectorised pass."""
+    n = z.shape[0]
+    n_chunks = (n + _SCAN_CHUNK - 1) // _SCAN_CHUNK
+    descents = np.empty(max(n_chunks, 1), dtype=np.int64)
+    for ch in prange(n_chunks):
+        count = 0
+        for j in range(max(ch * _SCAN_CHUNK, 1), min((ch + 1) * _SCAN_CHUNK, n)):
+            ju = np.uintp(j)
+            before = ju - np.uintp(1)
+            count += 1 if (z[ju] + SUPPORT * h[ju] < z[before] + SUPPORT * h[before]
+                           or z[ju] - SUPPORT * h[ju] < z[before] - SUPPORT * h[before]) else 0
+        descents[ch] = count
+    total = 0
+    for ch in range(n_chunks):
+        total += descents[ch]
+    return total == 0
 
 
 @njit(cache=True, inline="always")

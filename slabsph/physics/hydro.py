@@ -125,7 +125,7 @@ VECTOR_PASSES = 2
 
 
 @njit(cache=True, inline="always")
-def _offset_range(z, h, h_first, i0, i1, mutual, right_reach, left_reach):
+def _offset_range(z, h, h_first, i0, i1, mutual, right_reach, left_reach, own_reach=False):
     """``(lo, hi, width)``: the narrowest offset width from 2 to :data:`MAX_OFFSET` that holds
     every neighbour of the particles ``[lo, hi)``, the part of the chunk ``[i0, i1)`` away from
     the ends of the array by more than the width (:func:`slabsph.neighbours.offsets_cover`),
@@ -134,7 +134,8 @@ def _offset_range(z, h, h_first, i0, i1, mutual, right_reach, left_reach):
     for width in range(2, MAX_OFFSET + 1):
         lo = max(i0, width + 1)
         hi = max(lo, min(i1, n - width - 1))
-        if offsets_cover(z, h, h_first, lo, hi, width, mutual, right_reach, left_reach):
+        if offsets_cover(z, h, h_first, lo, hi, width, mutual, right_reach, left_reach,
+                         own_reach):
             return lo, hi, width
     return i0, i0, 0
 
@@ -488,16 +489,18 @@ def _forces_offsets(z, v, m, h, hinv, rho, c, alpha, pt, pg, beta_over_alpha, ep
 
 
 @njit(cache=True, inline="always", fastmath=FASTMATH)
-def _forces_walk(z, v, m, h, hinv, rho, c, alpha, pt, pg, right_reach, left_reach,
+def _forces_walk(z, v, m, h, hinv, rho, c, alpha, pt, pg, right_reach, left_reach, own_reach,
                  beta_over_alpha, eps, i, k, acc, dudt, mu_max):
     """The rates of particle ``i`` (real index ``k``) from a walk outward over its neighbours,
-    each way until neither its support nor any farther particle's reaches it."""
+    each way until neither its support nor any farther particle's reaches it (``own_reach``:
+    each particle's support end is its reach, :func:`slabsph.neighbours.supports_in_order`)."""
     n = z.shape[0]
     zi = z[i]
     radius = SUPPORT * h[i]
     a = du = mumax = 0.0
     j = i - 1
-    while j >= 0 and not (zi - z[j] >= radius and right_reach[j] <= zi):
+    while j >= 0 and not (zi - z[j] >= radius
+                          and (z[j] + SUPPORT * h[j] if own_reach else right_reach[j]) <= zi):
         da, ddu, mu = _neighbour_rates(i, j, 1.0, z, v, m, h, hinv, rho, c, alpha, pt, pg,
                                        beta_over_alpha, eps)
         a += da
@@ -505,7 +508,8 @@ def _forces_walk(z, v, m, h, hinv, rho, c, alpha, pt, pg, right_reach, left_reac
         mumax = max(mumax, mu)
         j -= 1
     j = i + 1
-    while j < n and not (z[j] - zi >= radius and left_reach[j] >= zi):
+    while j < n and not (z[j] - zi >= radius
+                         and (z[j] - SUPPORT * h[j] if own_reach else left_reach[j]) >= zi):
         da, ddu, mu = _neighbour_rates(i, j, -1.0, z, v, m, h, hinv, rho, c, alpha, pt, pg,
                                        beta_over_alpha, eps)
         a += da
@@ -518,7 +522,7 @@ def _forces_walk(z, v, m, h, hinv, rho, c, alpha, pt, pg, right_reach, left_reac
 
 
 @njit(cache=True, fastmath=FASTMATH)
-def _forces_walks(z, v, m, h, hinv, rho, c, alpha, pt, pg, right_reach, left_reach,
+def _forces_walks(z, v, m, h, hinv, rho, c, alpha, pt, pg, right_reach, left_reach, own_reach,
                   beta_over_alpha, eps, first, i0, i1, lo, hi, acc, dudt, mu_max):
     """:func:`_forces_walk` of the particles of the chunk ``[i0, i1)`` outside its vectorised
     part ``[lo, hi)``. One call per chunk: a call per particle costs more than its walk
@@ -527,19 +531,20 @@ def _forces_walks(z, v, m, h, hinv, rho, c, alpha, pt, pg, right_reach, left_rea
     for i in range(i0, i1):
         if i < lo or i >= hi:
             _forces_walk(z, v, m, h, hinv, rho, c, alpha, pt, pg, right_reach, left_reach,
-                         beta_over_alpha, eps, i, i - first, acc, dudt, mu_max)
+                         own_reach, beta_over_alpha, eps, i, i - first, acc, dudt, mu_max)
 
 
 @njit(cache=True, parallel=True)
 def force_kernel(z, v, m, h, hinv, rho, c, alpha, p_force_term, p_gas_term, right_reach,
-                 left_reach, beta_over_alpha, eps, first, last, acc, dudt, mu_max):
+                 left_reach, own_reach, beta_over_alpha, eps, first, last, acc, dudt, mu_max):
     """Pressure + viscous acceleration (eq. 12) and adiabatic + viscous du/dt of each particle.
 
     Extended inputs (ghosts included, sorted; real particles in ``[first, last)``):
     ``p_force_term = (p + B^2/2 - P_ext) / (Omega rho^2)`` pushes (gas + magnetic, minus a
     constant external pressure at a free surface); ``p_gas_term = p / (Omega rho^2)`` enters
     the first law; ``hinv = 1 / h``; ``right_reach, left_reach`` are the running reaches of
-    the supports (:func:`slabsph.neighbours.support_reach`). Outputs (``acc``, ``dudt``,
+    the supports (:func:`slabsph.neighbours.support_reach`), not read ``own_reach``, where
+    each support's end is its reach (:func:`slabsph.neighbours.supports_in_order`). Outputs (``acc``, ``dudt``,
     ``mu_max``) are indexed by real particle (``i - first``).
 
     Each particle gathers its own rates from every pair with ``|z_ij| < 2 max(h_i, h_j)``,
@@ -553,7 +558,10 @@ def force_kernel(z, v, m, h, hinv, rho, c, alpha, p_force_term, p_gas_term, righ
     for ch in prange(n_chunks):
         i0 = first + ch * SWEEP_CHUNK
         i1 = min(i0 + SWEEP_CHUNK, last)
-        lo, hi, width = _offset_range(z, h, 0, i0, i1, True, right_reach, left_reach)
+        if own_reach:               # (a constant in each copy: no reach arrays read)
+            lo, hi, width = _offset_range(z, h, 0, i0, i1, True, right_reach, left_reach, True)
+        else:
+            lo, hi, width = _offset_range(z, h, 0, i0, i1, True, right_reach, left_reach, False)
         if width == 2:
             _forces_offsets(z, v, m, h, hinv, rho, c, alpha, p_force_term, p_gas_term,
                             beta_over_alpha, eps, first, lo, hi, 2, acc, dudt, mu_max)
@@ -561,7 +569,8 @@ def force_kernel(z, v, m, h, hinv, rho, c, alpha, p_force_term, p_gas_term, righ
             _forces_offsets(z, v, m, h, hinv, rho, c, alpha, p_force_term, p_gas_term,
                             beta_over_alpha, eps, first, lo, hi, 3, acc, dudt, mu_max)
         _forces_walks(z, v, m, h, hinv, rho, c, alpha, p_force_term, p_gas_term, right_reach,
-                      left_reach, beta_over_alpha, eps, first, i0, i1, lo, hi, acc, dudt, mu_max)
+                      left_reach, own_reach, beta_over_alpha, eps, first, i0, i1, lo, hi, acc,
+                      dudt, mu_max)
 
 
 @njit(cache=True, inline="always")

@@ -28,7 +28,7 @@ from .. import arrays
 from ..boundary import POSITION, SCALAR, VECTOR, band_sizes, extrapolate_bands
 from ..errors import SmoothingLengthError
 from ..kernels import SUPPORT
-from ..neighbours import support_reach
+from ..neighbours import support_reach, supports_in_order
 from . import gravity, hydro
 from .cooling import add_energy_sources
 
@@ -187,9 +187,11 @@ class NeutralHydro:
                                         self._work.many(("h_ext", "rho_ext", "c_ext", "alpha_ext"), n_ext))
         ext = (h, hinv, rho, c, alpha, p_force, p_gas)
         right_reach, left_reach = self._work.many(("right_reach", "left_reach"), n_ext)
-        support_reach(z, h, right_reach, left_reach)
-        hydro.force_kernel(z, v, m, *ext, right_reach, left_reach, prm.beta_over_alpha, prm.eps,
-                           lay.first, lay.last, ps.acc, ps.dudt, ps.mu_max)
+        own_reach = supports_in_order(z, h)
+        if not own_reach:
+            support_reach(z, h, right_reach, left_reach)
+        hydro.force_kernel(z, v, m, *ext, right_reach, left_reach, own_reach, prm.beta_over_alpha,
+                           prm.eps, lay.first, lay.last, ps.acc, ps.dudt, ps.mu_max)
         if self.eos.isothermal:
             ps.dudt[:] = 0.0
 

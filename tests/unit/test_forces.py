@@ -15,7 +15,7 @@ import pytest
 
 from numba import njit
 
-from slabsph.neighbours import support_reach
+from slabsph.neighbours import support_reach, supports_in_order
 from slabsph.physics.hydro import SWEEP_CHUNK, _offset_range, force_kernel
 from tests.helpers.analytic import m4_dwdr
 
@@ -46,11 +46,11 @@ def _reference(z, v, m, h, rho, c, alpha, p_force, p_gas):
     return acc, dudt, mu_max
 
 
-def _particles(n, seed=3):
+def _particles(n, seed=3, wide=True):
     rng = np.random.default_rng(seed)
     z = np.sort(np.arange(n) + rng.uniform(-0.3, 0.3, n))
     h = 1.2 * (1.0 + 0.3 * np.sin(z / 50.0))
-    for k in (SWEEP_CHUNK - 3, 2 * SWEEP_CHUNK + 1, n - 5):
+    for k in (SWEEP_CHUNK - 3, 2 * SWEEP_CHUNK + 1, n - 5) if wide else ():
         h[k] *= 40.0          # wide supports across chunk ends
     v = rng.normal(0.0, 0.3, n)
     m = 1.0 + 0.1 * rng.uniform(size=n)
@@ -72,11 +72,12 @@ def _reaches(z, h):
     return right, left
 
 
-def _sweep(fields, first=GHOSTS):
+def _sweep(fields, first=GHOSTS, own_reach=False):
     z, v, m, h, rho, c, alpha, p_force, p_gas = fields
     n = z.shape[0]
     out = np.empty(n - 2 * first), np.empty(n - 2 * first), np.empty(n - 2 * first)
-    force_kernel(z, v, m, h, 1.0 / h, rho, c, alpha, p_force, p_gas, *_reaches(z, h),
+    reaches = (np.full(n, np.nan), np.full(n, np.nan)) if own_reach else _reaches(z, h)
+    force_kernel(z, v, m, h, 1.0 / h, rho, c, alpha, p_force, p_gas, *reaches, own_reach,
                  BETA_OVER_ALPHA, EPS, first, n - first, *out)
     return out
 
@@ -106,6 +107,24 @@ def test_sweep_matches_all_pairs(fields):
     for name, got, want in zip(("acc", "dudt", "mu_max"), _sweep(fields), ref):
         want = want[GHOSTS:-GHOSTS]
         err = float(np.max(np.abs(got - want)) / np.max(np.abs(want)))
+        assert err < 1e-12, f"{name}: sweep differs from the all-pairs sum by {err:.2e}"
+
+
+def test_supports_in_order_read_no_reach_arrays():
+    """Without the wide supports every support's ends are in order, and the sweep told so
+    reads them from ``z`` and ``h`` (its reach arrays hold NaN here): the all-pairs rates,
+    and those of the sweep with the reach arrays, to the bit; with the wide supports the
+    check says no."""
+    smooth = _particles(6 * SWEEP_CHUNK + 100, wide=False)
+    z, h = smooth[0], smooth[3]
+    assert supports_in_order(z, h), "a smooth h profile has its supports' ends in order"
+    assert not supports_in_order(_particles(6 * SWEEP_CHUNK + 100)[0],
+                                 _particles(6 * SWEEP_CHUNK + 100)[3])
+    own, arrays = _sweep(smooth, own_reach=True), _sweep(smooth)
+    for name, got, want, ref in zip(("acc", "dudt", "mu_max"), own, arrays, _reference(*smooth)):
+        assert np.array_equal(got, want), f"{name}: own reaches differ from the reach arrays"
+        ref = ref[GHOSTS:-GHOSTS]
+        err = float(np.max(np.abs(got - ref)) / np.max(np.abs(ref)))
         assert err < 1e-12, f"{name}: sweep differs from the all-pairs sum by {err:.2e}"
 
 
