@@ -58,11 +58,28 @@ def _remember_offset(a: np.ndarray, offset: int) -> None:
     _offsets[key] = (weakref.ref(a, lambda _ref, key=key: _offsets.pop(key, None)), offset)
 
 
+#: The last view :func:`padded_view` made of each array, by id: (weak reference to the
+#: array, n_before, n_after, view). A step asks for the same views as the one before.
+_last_views: dict[int, tuple] = {}
+
+
 def padded_view(a: np.ndarray, n_before: int, n_after: int):
     """The array ``a`` (made by :func:`empty`) with ``n_before`` elements of its buffer
     before it and ``n_after`` after it, as one contiguous view; None if ``a`` is not such an
     array or its buffer has too little room. Writing the extra elements leaves ``a`` as it
     is: they are the padding of its own buffer."""
+    last = _last_views.get(id(a))
+    if last is not None and last[1] == n_before and last[2] == n_after and last[0]() is a:
+        return last[3]
+    view = _make_padded_view(a, n_before, n_after)
+    if view is not None:
+        key = id(a)
+        _last_views[key] = (weakref.ref(a, lambda _ref, key=key: _last_views.pop(key, None)),
+                            n_before, n_after, view)
+    return view
+
+
+def _make_padded_view(a: np.ndarray, n_before: int, n_after: int):
     base = a.base
     known = _offsets.get(id(a))
     if known is not None and known[0]() is a:       # made by empty(): base is its buffer
