@@ -162,7 +162,7 @@ class NeutralHydro:
         p_gas = self._work.get("p_gas_ext", n_ext) if gas_term else p_force
         real = slice(lay.first, lay.last)
         # (not p_force twice: an output that overlaps another fails LLVM's run-time overlap
-        # check, and the loop runs its scalar version, 4x slower)
+        # check, and the loop runs its scalar version, 6.8x slower at N = 1e6)
         hydro.pressure_terms(ps.rho, ps.u, ps.omega, ps.h, self.eos.kernel_constants,
                              self.ideal_mhd, ps.b_per_rho, ps.B, self.p_ext, ps.p, ps.c,
                              p_force[real], p_gas[real] if gas_term else _NO_ARRAY, hinv[real],
