@@ -43,24 +43,22 @@ def empty(n: int, dtype=np.float64) -> np.ndarray:
     shift = ((target - raw.ctypes.data - pad * dtype.itemsize) % _PAGE) // dtype.itemsize
     _padded_buffers[id(raw)] = raw
     out = raw[shift + pad:shift + pad + int(n)]
-    _remember_offset(out, shift + pad)
+    _remember(out, shift + pad)
     return out
 
 
-#: The offset of every array :func:`empty` returned in its buffer, by id (with a weak
-#: reference that tells a live array from a later one with the same id): ``a.ctypes.data``
-#: costs some 2.5 us a call, and :func:`padded_view` runs seven times a hydro step.
-_offsets: "dict[int, tuple[weakref.ref, int]]" = {}
+#: What :func:`padded_view` knows of an array, by id: ``[weak reference (tells a live array
+#: from a later one with the same id), offset in its buffer, n_before, n_after, last view]``.
+#: ``a.ctypes.data`` costs some 2.5 us a call, and a step asks for the same views as the one
+#: before, seven a hydro step.
+_known: "dict[int, list]" = {}
 
 
-def _remember_offset(a: np.ndarray, offset: int) -> None:
+def _remember(a: np.ndarray, offset: int) -> list:
     key = id(a)
-    _offsets[key] = (weakref.ref(a, lambda _ref, key=key: _offsets.pop(key, None)), offset)
-
-
-#: The last view :func:`padded_view` made of each array, by id: (weak reference to the
-#: array, n_before, n_after, view). A step asks for the same views as the one before.
-_last_views: dict[int, tuple] = {}
+    entry = _known[key] = [weakref.ref(a, lambda _ref, key=key: _known.pop(key, None)), offset,
+                           -1, -1, None]
+    return entry
 
 
 def padded_view(a: np.ndarray, n_before: int, n_after: int):
@@ -68,29 +66,19 @@ def padded_view(a: np.ndarray, n_before: int, n_after: int):
     before it and ``n_after`` after it, as one contiguous view; None if ``a`` is not such an
     array or its buffer has too little room. Writing the extra elements leaves ``a`` as it
     is: they are the padding of its own buffer."""
-    last = _last_views.get(id(a))
-    if last is not None and last[1] == n_before and last[2] == n_after and last[0]() is a:
-        return last[3]
-    view = _make_padded_view(a, n_before, n_after)
-    if view is not None:
-        key = id(a)
-        _last_views[key] = (weakref.ref(a, lambda _ref, key=key: _last_views.pop(key, None)),
-                            n_before, n_after, view)
-    return view
-
-
-def _make_padded_view(a: np.ndarray, n_before: int, n_after: int):
-    base = a.base
-    known = _offsets.get(id(a))
-    if known is not None and known[0]() is a:       # made by empty(): base is its buffer
-        offset = known[1]
-    elif base is None or _padded_buffers.get(id(base)) is not base or a.ndim != 1:
-        return None
-    else:                                           # a view of such an array
-        offset = (a.ctypes.data - base.ctypes.data) // a.itemsize
+    entry = _known.get(id(a))
+    if entry is None or entry[0]() is not a:
+        base = a.base                               # a view of an array of empty()?
+        if base is None or _padded_buffers.get(id(base)) is not base or a.ndim != 1:
+            return None
+        entry = _remember(a, (a.ctypes.data - base.ctypes.data) // a.itemsize)
+    elif entry[2] == n_before and entry[3] == n_after:
+        return entry[4]
+    base, offset = a.base, entry[1]
     if offset < n_before or offset + a.shape[0] + n_after > base.shape[0]:
         return None
-    return base[offset - n_before:offset + a.shape[0] + n_after]
+    entry[2:] = n_before, n_after, base[offset - n_before:offset + a.shape[0] + n_after]
+    return entry[4]
 
 
 def zeros(n: int, dtype=np.float64) -> np.ndarray:

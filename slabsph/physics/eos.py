@@ -15,7 +15,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit, prange
+from numba import njit
 
 from ..units import KB_OVER_MH
 
@@ -52,10 +52,6 @@ class EquationOfState:
         """``(gamma, isothermal, cs2_iso)``, the arguments of :func:`pressure_and_sound_speed_at`."""
         return self.gamma, self.isothermal, self.cs2_iso
 
-    def pressure_and_sound_speed(self, rho, u, p_out, c_out):
-        """Fill ``p_out`` and ``c_out`` (adiabatic sound speed; isothermal for that model)."""
-        eos_kernel(rho, u, *self.kernel_constants, p_out, c_out)
-
     def temperature(self, u):
         """Temperature in K from the internal energy per unit mass (eq. 19 inverted)."""
         if self.isothermal:
@@ -86,10 +82,3 @@ def pressure_and_sound_speed_at(rho, u, gamma, isothermal, cs2_iso):
     if isothermal:
         return cs2_iso * rho, np.sqrt(cs2_iso)
     return (gamma - 1.0) * rho * u, np.sqrt(gamma * (gamma - 1.0) * u)
-
-
-@njit(cache=True, parallel=True)
-def eos_kernel(rho, u, gamma, isothermal, cs2_iso, p_out, c_out):
-    """Pressure and sound speed of every particle (:func:`pressure_and_sound_speed_at`)."""
-    for i in prange(rho.shape[0]):
-        p_out[i], c_out[i] = pressure_and_sound_speed_at(rho[i], u[i], gamma, isothermal, cs2_iso)
