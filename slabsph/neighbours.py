@@ -141,7 +141,7 @@ def supports_in_order(z, h) -> bool:
 def _monotone_reaches(z, h, lo, hi, right_reach, left_reach):
     """Fill ``right_reach[j] = z_j + 2 h_j`` and ``left_reach[j] = z_j - 2 h_j`` over ``[lo,
     hi)``, and return whether both are non-decreasing there: then they are the running
-    maximum and minimum of :func:`support_reach` within the chunk. Vectorises (unsigned
+    maximum and minimum of :func:`support_reach` within the block. Vectorises (unsigned
     indices, a count of the descents)."""
     descents = 0
     for j in range(lo, hi):
@@ -157,32 +157,75 @@ def _monotone_reaches(z, h, lo, hi, right_reach, left_reach):
     return descents == 0
 
 
+#: Particles per block of a :func:`support_reach` chunk: where the supports' ends are out
+#: of order (at a slab's edge, where h grows fast) only such a block is scanned serially.
+_SCAN_BLOCK = 256
+
+
+@njit(cache=True, inline="always")
+def _raise_prefix(right_reach, lo, hi, carry):
+    """Carry a running maximum into ``[lo, hi)``, where ``right_reach`` is non-decreasing:
+    the values below the carry (a prefix) become it. Returns the carry past ``hi``."""
+    j = lo
+    while j < hi and right_reach[j] < carry:
+        right_reach[j] = carry
+        j += 1
+    return max(carry, right_reach[hi - 1])
+
+
+@njit(cache=True, inline="always")
+def _lower_suffix(left_reach, lo, hi, carry):
+    """Carry a running minimum from the right into ``[lo, hi)``, where ``left_reach`` is
+    non-decreasing: the values above the carry (a suffix) become it. Returns the carry
+    past ``lo``."""
+    j = hi - 1
+    while j >= lo and left_reach[j] > carry:
+        left_reach[j] = carry
+        j -= 1
+    return min(carry, left_reach[lo])
+
+
+@njit(cache=True, inline="always")
+def _chunk_reaches(z, h, lo, hi, right_reach, left_reach):
+    """The running reaches of :func:`support_reach` within ``[lo, hi)`` alone: each block
+    of ``_SCAN_BLOCK`` particles takes its ends (:func:`_monotone_reaches`) or, where they
+    are out of order, a serial scan; then the extrema are carried from block to block."""
+    for b0 in range(lo, hi, _SCAN_BLOCK):
+        b1 = min(b0 + _SCAN_BLOCK, hi)
+        if not _monotone_reaches(z, h, b0, b1, right_reach, left_reach):
+            run = -np.inf
+            for j in range(b0, b1):
+                run = max(run, z[j] + SUPPORT * h[j])
+                right_reach[j] = run
+            run = np.inf
+            for j in range(b1 - 1, b0 - 1, -1):
+                run = min(run, z[j] - SUPPORT * h[j])
+                left_reach[j] = run
+    carry = -np.inf
+    for b0 in range(lo, hi, _SCAN_BLOCK):
+        carry = _raise_prefix(right_reach, b0, min(b0 + _SCAN_BLOCK, hi), carry)
+    carry = np.inf
+    for b0 in range(lo + (hi - 1 - lo) // _SCAN_BLOCK * _SCAN_BLOCK, lo - 1, -_SCAN_BLOCK):
+        carry = _lower_suffix(left_reach, b0, min(b0 + _SCAN_BLOCK, hi), carry)
+
+
 @njit(cache=True, parallel=True)
 def support_reach(z, h, right_reach, left_reach):
     """Running maximum of ``z_j + 2 h_j`` from the left and minimum of ``z_j - 2 h_j`` from
     the right over sorted particles: no particle left of ``j`` reaches past
     ``right_reach[j]``, none right of ``j`` below ``left_reach[j]``.
 
-    A parallel scan: each chunk scans its own particles (where the supports' ends are in
-    order, as wherever ``|dh/dz| < 1/2``, the scan is the ends themselves, found by one
-    vectorised pass: :func:`_monotone_reaches`), a short serial pass carries the
-    extrema of the chunks before (after) each chunk, and a second parallel pass applies them
-    where they change anything (maxima and minima are exact, so the result is that of one
-    serial scan)."""
+    A parallel scan: each chunk scans its own particles (:func:`_chunk_reaches`: where the
+    supports' ends are in order, as wherever ``|dh/dz| < 1/2``, the scan is the ends
+    themselves, found by one vectorised pass), a short serial pass carries the extrema of
+    the chunks before (after) each chunk, and a second parallel pass applies them where they
+    change anything (maxima and minima are exact, so the result is that of one serial
+    scan)."""
     n = z.shape[0]
     n_chunks = (n + _SCAN_CHUNK - 1) // _SCAN_CHUNK
     for ch in prange(n_chunks):
         lo = ch * _SCAN_CHUNK
-        hi = min(lo + _SCAN_CHUNK, n)
-        if not _monotone_reaches(z, h, lo, hi, right_reach, left_reach):
-            run = -np.inf
-            for j in range(lo, hi):
-                run = max(run, z[j] + SUPPORT * h[j])
-                right_reach[j] = run
-            run = np.inf
-            for j in range(hi - 1, lo - 1, -1):
-                run = min(run, z[j] - SUPPORT * h[j])
-                left_reach[j] = run
+        _chunk_reaches(z, h, lo, min(lo + _SCAN_CHUNK, n), right_reach, left_reach)
     from_left = np.empty(n_chunks)
     from_right = np.empty(n_chunks)
     run = -np.inf
@@ -199,16 +242,8 @@ def support_reach(z, h, right_reach, left_reach):
         # reach less far than a neighbouring chunk's do, usually a few
         lo = ch * _SCAN_CHUNK
         hi = min(lo + _SCAN_CHUNK, n)
-        carry = from_left[ch]
-        j = lo
-        while j < hi and right_reach[j] < carry:
-            right_reach[j] = carry
-            j += 1
-        carry = from_right[ch]
-        j = hi - 1
-        while j >= lo and left_reach[j] > carry:
-            left_reach[j] = carry
-            j -= 1
+        _raise_prefix(right_reach, lo, hi, from_left[ch])
+        _lower_suffix(left_reach, lo, hi, from_right[ch])
 
 
 @njit(cache=True)
