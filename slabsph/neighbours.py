@@ -402,11 +402,14 @@ def _number_window_sums(zt_, zs, s, hinv, width):
 
 
 @njit(cache=True, inline="always", fastmath=FASTMATH)
-def _number_pass(zt, zs, h, start, t0, t1, eta, accept, width, contiguous, shift, n_out,
-                 n_iter):
-    """One vectorised Halley iteration of every target of ``[t0, t1)`` over its window:
-    converged targets (correction below ``accept h``) take the corrected ``h`` and
-    ``n_iter = 1``, the others ``h`` takes the Halley step and ``n_iter = -1`` (pending).
+def _number_pass(zt, zs, h, start, t0, t1, eta, accept, width, contiguous, shift, n_pass,
+                 n_out, n_iter):
+    """Vectorised Halley iteration ``n_pass`` of the targets of ``[t0, t1)`` over their
+    windows: those still pending (all in the first pass; ``n_iter = 1 - n_pass`` after it)
+    take the Halley step, and ``n_iter = n_pass`` where it converged (correction below
+    ``accept h``: ``h`` is the corrected one), ``-n_pass`` where they are still pending; the
+    others keep their ``h`` and ``n_iter`` (stored back unchanged: a store that depends
+    on the target keeps the loop vectorised, a conditional one would not).
     ``contiguous`` (a constant): ``start[t] = t + shift`` for all these targets, so the
     windows are contiguous loads, not gathers."""
     for t in range(t0, t1):
@@ -417,9 +420,12 @@ def _number_pass(zt, zs, h, start, t0, t1, eta, accept, width, contiguous, shift
         s_w, s_h, s_hh = _number_window_sums(zt[tu], zs, s, hinv, width)
         hnew = _halley_number_h(ht, hinv, eta, s_w, s_h, s_hh)
         ok = abs(hnew - ht) < accept * ht
-        h[tu] = hnew
-        n_out[tu] = eta / hnew
-        n_iter[tu] = 1 if ok else -1
+        before = 0 if n_pass == 1 else n_iter[tu]
+        active = before == 1 - n_pass
+        h_t = hnew if active else ht
+        h[tu] = h_t
+        n_out[tu] = eta / h_t
+        n_iter[tu] = (n_pass if ok else -n_pass) if active else before
 
 
 @njit(cache=True, inline="always")
@@ -458,16 +464,16 @@ def _number_walk(zt, zs, t, start, h, eta, accept, max_iter, walks_before, n_out
 @njit(cache=True, fastmath=FASTMATH)
 def _number_walks(zt, zs, t0, t1, p0, p1, start, h, eta, accept, max_iter, n_out, n_iter):
     """:func:`_number_walk` of the targets of ``[t0, t1)`` outside the run ``[p0, p1)`` that
-    had the vectorised pass, and of those left pending inside it; returns how many failed.
-    One call per chunk: a call per target costs more than its walk (array arguments are
-    reference-counted), and inlined into :func:`number_density_h` the walks stop LLVM from
-    vectorising its pass."""
+    had the vectorised passes, and of those they left pending (``n_iter = -passes``);
+    returns how many failed. One call per chunk: a call per target costs more than its walk
+    (array arguments are reference-counted), and inlined into :func:`number_density_h` the
+    walks stop LLVM from vectorising its pass."""
     bad = 0
     for t in range(t0, t1):
-        passed = 1 if p0 <= t < p1 else 0
-        if passed == 0 or n_iter[t] < 0:
-            if not _number_walk(zt, zs, t, start[t], h, eta, accept, max_iter, passed, n_out,
-                                n_iter):
+        inside = p0 <= t < p1
+        if not inside or n_iter[t] < 0:
+            if not _number_walk(zt, zs, t, start[t], h, eta, accept, max_iter,
+                                -n_iter[t] if inside else 0, n_out, n_iter):
                 bad += 1
     return bad
 
@@ -491,6 +497,21 @@ def window_run(zt, ht, zs, right_reach, left_reach, start, t0, t1, w_min, w_max)
     return t0, t0, 0
 
 
+#: Vectorised Halley passes of :func:`number_density_h` before the targets still pending
+#: walk: a second one where a step moves h by more than the first pass accepts (the
+#: cross-species solves of a coarse slab, a seventh of their targets at N = 1e4).
+NUMBER_PASSES = 2
+
+
+@njit(cache=True, inline="always")
+def _count_pending(n_iter, t0, t1, n_pass):
+    """How many targets of ``[t0, t1)`` pass ``n_pass`` left pending (vectorises)."""
+    pending = 0
+    for t in range(t0, t1):
+        pending += 1 if n_iter[np.uintp(t)] == -n_pass else 0
+    return pending
+
+
 @njit(cache=True, parallel=True)
 def number_density_h(zt, zs, first, last, h, eta, tol, max_iter, n_out, n_iter, start,
                      self_sources=False):
@@ -508,9 +529,10 @@ def number_density_h(zt, zs, first, last, h, eta, tol, max_iter, n_out, n_iter, 
     4) sources on either side holds every source of every target of the chunk
     (:func:`pair_window_covers`; with eta = 1.2 a support holds 2.4 source spacings, so 3
     where the spacing is regular; each width compiled costs seconds), or does once a few
-    targets at one end are left out (:func:`window_run`), the first iteration is a
-    vectorised pass over that window (:func:`_number_pass`); targets left pending, and the
-    others, walk (:func:`_number_walk`). ``n_iter[t]`` counts the iterations, -1 where the solve failed;
+    targets at one end are left out (:func:`window_run`), the first iterations are
+    vectorised passes over that window (:func:`_number_pass`, up to :data:`NUMBER_PASSES`,
+    while it still holds the pairs); targets left pending, and the others, walk
+    (:func:`_number_walk`). ``n_iter[t]`` counts the iterations, -1 where the solve failed;
     returns the number of failed solves.
 
     Where every target of the vectorised run has its start the same number of places along
@@ -540,15 +562,26 @@ def number_density_h(zt, zs, first, last, h, eta, tol, max_iter, n_out, n_iter, 
                 start[t] = s
         p0, p1, width = window_run(zt, h, zs, zs, zs, start, t0, t1, 3, 4)
         shift = start[p0] - p0 if p1 > p0 else 0
-        if _shifted_by(start, p0, p1, shift):
-            if width == 3:
-                _number_pass(zt, zs, h, start, p0, p1, eta, accept, 3, True, shift, n_out, n_iter)
+        contiguous = _shifted_by(start, p0, p1, shift)
+        for n_pass in range(1, NUMBER_PASSES + 1):
+            # (a later pass only where the window still holds the pairs at the new h)
+            if n_pass > 1 and not (_count_pending(n_iter, p0, p1, n_pass - 1) > 0
+                                   and pair_window_covers(zt, h, zs, zs, zs, start, p0, p1,
+                                                          width)):
+                break
+            if contiguous:
+                if width == 3:
+                    _number_pass(zt, zs, h, start, p0, p1, eta, accept, 3, True, shift, n_pass,
+                                 n_out, n_iter)
+                elif width == 4:
+                    _number_pass(zt, zs, h, start, p0, p1, eta, accept, 4, True, shift, n_pass,
+                                 n_out, n_iter)
+            elif width == 3:
+                _number_pass(zt, zs, h, start, p0, p1, eta, accept, 3, False, 0, n_pass, n_out,
+                             n_iter)
             elif width == 4:
-                _number_pass(zt, zs, h, start, p0, p1, eta, accept, 4, True, shift, n_out, n_iter)
-        elif width == 3:
-            _number_pass(zt, zs, h, start, p0, p1, eta, accept, 3, False, 0, n_out, n_iter)
-        elif width == 4:
-            _number_pass(zt, zs, h, start, p0, p1, eta, accept, 4, False, 0, n_out, n_iter)
+                _number_pass(zt, zs, h, start, p0, p1, eta, accept, 4, False, 0, n_pass, n_out,
+                             n_iter)
         failed[c] = _number_walks(zt, zs, t0, t1, p0, p1, start, h, eta, accept, max_iter,
                                   n_out, n_iter)
     total = 0

@@ -146,21 +146,27 @@ def test_number_density_h_solves_against_direct_sums(jitter, clustered, alternat
     dens = np.empty(zt.size)
     it = np.zeros(zt.size, dtype=np.int64)
     start = np.empty(zt.size, np.int64)
-    for guess in ("3% off", "1e-6 off"):       # a first solve, then from the previous h
-        if guess == "1e-6 off":
-            h *= 1.0 + 1e-6 * rng.uniform(-1.0, 1.0, zt.size)
+    iterations = {}
+    # a first solve; then from the previous h moved by 1e-6 (one iteration converges, tol^(2/3)
+    # = 4.6e-6) and by 3e-5 (two: the second vectorised pass where the window still holds)
+    for guess in ("3% off", "1e-6 off", "3e-5 off"):
+        if guess != "3% off":
+            h *= 1.0 + float(guess.split()[0]) * rng.choice([-1.0, 1.0], zt.size)
         number_density_h(zt, zs, 0, zt.size, h, 1.2, 1e-8, 50, dens, it, start)
         assert np.all(it > 0), f"{np.sum(it <= 0)} solves failed ({guess})"
         direct = _brute_number_density(zt, zs, h)
         err = np.max(np.abs(h * direct / 1.2 - 1.0))
         assert err < 1e-8, f"h n(h) / eta - 1 up to {err:.2e} ({guess})"
         assert np.allclose(dens, 1.2 / h, rtol=1e-15)
+        iterations[guess] = it.copy()
     if alternating:
         assert np.all(start == np.arange(zt.size) + 11), "alternating species: start = t + 11"
     # from the previous h one iteration converges: the vectorised pass where the spacing is
     # regular, which then decides the result (the chunks around the denser stretch walk)
-    one = np.mean(it == 1)
+    one = np.mean(iterations["1e-6 off"] == 1)
     assert one > 0.99, f"only {one:.1%} of the targets converged in one iteration"
+    two = np.mean(iterations["3e-5 off"] == 2)
+    assert two > 0.99, f"only {two:.1%} of the targets converged in two iterations from 3e-5 off"
 
 
 def test_number_density_h_at_free_ends_trims_the_vectorised_run():
