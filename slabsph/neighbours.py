@@ -110,6 +110,11 @@ def offsets_cover(z, h, h_first, lo, hi, width, mutual, right_reach, left_reach,
     return bad == 0
 
 
+#: The ``shift`` of targets whose first sources are not all the same number of places
+#: along (:func:`start_shift`, :func:`window_run`).
+NO_SHIFT = np.iinfo(np.int64).min
+
+
 #: Particles per parallel chunk of :func:`support_reach`.
 _SCAN_CHUNK = 4096
 
@@ -300,6 +305,40 @@ def pair_window_covers(zt, ht, zs, right_reach, left_reach, start, t0, t1, width
     return bad == 0
 
 
+@njit(cache=True, fastmath=FASTMATH)
+def shifted_window_covers(zt, ht, zs, right_reach, left_reach, t0, t1, shift, width):
+    """:func:`pair_window_covers` for targets whose first source at or right of them is
+    ``start[t] = t + shift`` (the targets themselves, or two species that alternate): the
+    same test, with the sources and reaches next to the window loaded contiguously, not
+    gathered (starts that grow with ``t`` are inside wherever the extreme ones are)."""
+    ns = zs.shape[0]
+    if t1 <= t0:
+        return True
+    if t0 + shift <= width or t1 - 1 + shift + width >= ns:
+        return False
+    below = np.uintp(width + 1)
+    above = np.uintp(width)
+    bad = 0
+    for t in range(t0, t1):
+        tu = np.uintp(t)
+        s = np.uintp(t + shift)
+        z = zt[tu]
+        radius = SUPPORT * ht[tu]
+        ok = (zs[s - below] <= z - radius and right_reach[s - below] <= z
+              and zs[s + above] >= z + radius and left_reach[s + above] >= z)
+        bad += 0 if ok else 1
+    return bad == 0
+
+
+@njit(cache=True, inline="always")
+def _window_covers(zt, ht, zs, right_reach, left_reach, start, t0, t1, width, shift):
+    """:func:`shifted_window_covers` where ``shift`` is one (not :data:`NO_SHIFT`), else
+    :func:`pair_window_covers`."""
+    if shift == NO_SHIFT:
+        return pair_window_covers(zt, ht, zs, right_reach, left_reach, start, t0, t1, width)
+    return shifted_window_covers(zt, ht, zs, right_reach, left_reach, t0, t1, shift, width)
+
+
 @njit(cache=True, parallel=True)
 def pair_ranges(zt, ht, zs, hs, lo, hi, right_reach, left_reach):
     """Ranges ``[lo_t, hi_t)`` of sorted sources with ``|z_t - z_s| < 2 max(h_t, h_s)``;
@@ -429,12 +468,14 @@ def _number_pass(zt, zs, h, start, t0, t1, eta, accept, width, contiguous, shift
 
 
 @njit(cache=True, inline="always")
-def _shifted_by(start, t0, t1, shift):
-    """Whether ``start[t] = t + shift`` for every ``t`` of ``[t0, t1)`` (vectorises)."""
+def start_shift(start, t0, t1):
+    """``shift`` if ``start[t] = t + shift`` for every ``t`` of ``[t0, t1)`` (a non-empty
+    range), else :data:`NO_SHIFT` (vectorises)."""
+    shift = start[t0] - t0
     off = 0
     for t in range(t0, t1):
         off += 0 if start[np.uintp(t)] - t == shift else 1
-    return off == 0
+    return shift if off == 0 else NO_SHIFT
 
 
 @njit(cache=True, inline="always", fastmath=FASTMATH)
@@ -484,15 +525,17 @@ WINDOW_TRIM = 16
 
 
 @njit(cache=True)
-def window_run(zt, ht, zs, right_reach, left_reach, start, t0, t1, w_min, w_max):
+def window_run(zt, ht, zs, right_reach, left_reach, start, t0, t1, w_min, w_max,
+               shift=NO_SHIFT):
     """``(p0, p1, width)``: the targets ``[p0, p1)`` of the chunk ``[t0, t1)`` whose pairs a
     window of ``width`` (``w_min .. w_max``, the narrowest that does) sources on either
-    side holds (:func:`pair_window_covers`): the whole chunk, or the chunk less
+    side holds (:func:`pair_window_covers`; :func:`shifted_window_covers` given the
+    ``shift`` of every target's start): the whole chunk, or the chunk less
     :data:`WINDOW_TRIM` targets at one end; ``(t0, t0, 0)`` if neither."""
     trim = min(WINDOW_TRIM, t1 - t0)
     for lo, hi in ((t0, t1), (t0 + trim, t1), (t0, t1 - trim)):
         for width in range(w_min, w_max + 1):
-            if pair_window_covers(zt, ht, zs, right_reach, left_reach, start, lo, hi, width):
+            if _window_covers(zt, ht, zs, right_reach, left_reach, start, lo, hi, width, shift):
                 return lo, hi, width
     return t0, t0, 0
 
@@ -535,10 +578,11 @@ def number_density_h(zt, zs, first, last, h, eta, tol, max_iter, n_out, n_iter, 
     (:func:`_number_walk`). ``n_iter[t]`` counts the iterations, -1 where the solve failed;
     returns the number of failed solves.
 
-    Where every target of the vectorised run has its start the same number of places along
+    Where every target of the chunk has its start the same number of places along
     (``start[t] = t + shift``: the targets themselves, or two species that alternate, as
-    the seed slab's ions and neutrals do), the pass loads the windows contiguously instead
-    of gathering them. ``self_sources``: the sources are the targets (``zt`` is ``zs``); each
+    the seed slab's ions and neutrals do), the window checks and the passes load the
+    windows contiguously instead of gathering them (:func:`shifted_window_covers`); a chunk
+    that the passes solved entirely skips the walks' loop. ``self_sources``: the sources are the targets (``zt`` is ``zs``); each
     target is then its own start (the walks and windows need a source at or right of the
     target, not the first), found without searches.
     """
@@ -560,15 +604,17 @@ def number_density_h(zt, zs, first, last, h, eta, tol, max_iter, n_out, n_iter, 
             for t in range(t0 + 1, t1):
                 s = search_from(zs, zt[t], s, False)
                 start[t] = s
-        p0, p1, width = window_run(zt, h, zs, zs, zs, start, t0, t1, 3, 4)
-        shift = start[p0] - p0 if p1 > p0 else 0
-        contiguous = _shifted_by(start, p0, p1, shift)
+        shift = start_shift(start, t0, t1)
+        contiguous = shift != NO_SHIFT
+        p0, p1, width = window_run(zt, h, zs, zs, zs, start, t0, t1, 3, 4, shift)
+        passes = 0
         for n_pass in range(1, NUMBER_PASSES + 1):
             # (a later pass only where the window still holds the pairs at the new h)
             if n_pass > 1 and not (_count_pending(n_iter, p0, p1, n_pass - 1) > 0
-                                   and pair_window_covers(zt, h, zs, zs, zs, start, p0, p1,
-                                                          width)):
+                                   and _window_covers(zt, h, zs, zs, zs, start, p0, p1, width,
+                                                      shift)):
                 break
+            passes = n_pass
             if contiguous:
                 if width == 3:
                     _number_pass(zt, zs, h, start, p0, p1, eta, accept, 3, True, shift, n_pass,
@@ -582,8 +628,11 @@ def number_density_h(zt, zs, first, last, h, eta, tol, max_iter, n_out, n_iter, 
             elif width == 4:
                 _number_pass(zt, zs, h, start, p0, p1, eta, accept, 4, False, 0, n_pass, n_out,
                              n_iter)
-        failed[c] = _number_walks(zt, zs, t0, t1, p0, p1, start, h, eta, accept, max_iter,
-                                  n_out, n_iter)
+        if width == 0 or p0 > t0 or p1 < t1 or _count_pending(n_iter, p0, p1, passes) > 0:
+            failed[c] = _number_walks(zt, zs, t0, t1, p0, p1, start, h, eta, accept, max_iter,
+                                      n_out, n_iter)
+        else:
+            failed[c] = 0          # (the walks' loop over the chunk costs 1 ns a target)
     total = 0
     for c in range(n_chunks):
         total += failed[c]

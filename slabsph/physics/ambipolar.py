@@ -13,7 +13,7 @@ import numpy as np
 from numba import njit, prange
 
 from ..kernels import FASTMATH, NORM_1D, SUPPORT, m4_dshape_masked, m4_shape, m4_shape_masked
-from ..neighbours import search_from, searched_ranges, support_reach, window_run
+from ..neighbours import search_from, searched_ranges, start_shift, support_reach, window_run
 from .hydro import SWEEP_CHUNK, monaghan_pi_slope
 
 
@@ -124,7 +124,8 @@ def neutrals_at_targets(zt, ht, first, last, zs, hs, hinv_s, m, vol, v, c, start
     solve of the targets among the sources leaves it). Where a window of 3 or
     :data:`TARGET_WINDOW` sources on either side holds every pair of the targets of a
     chunk, or of all but a few at one end (:func:`slabsph.neighbours.window_run`, with the
-    sources' reaches, which go into ``right_reach``, ``left_reach``), the sums run over
+    sources' reaches, which go into ``right_reach``, ``left_reach``; checked with contiguous
+    loads where the targets' starts are shifted alike), the sums run over
     that fixed window (vectorised over its sources); the other targets find their pair
     ranges (into ``lo``, ``hi``) and sum them.
     """
@@ -135,7 +136,7 @@ def neutrals_at_targets(zt, ht, first, last, zs, hs, hinv_s, m, vol, v, c, start
         t1 = min(t0 + _TARGET_CHUNK, last)
         # (a width of 3 implies 4 but where the sources end; either fits the 8-source pass)
         p0, p1, _ = window_run(zt, ht, zs, right_reach, left_reach, start, t0, t1,
-                               TARGET_WINDOW - 1, TARGET_WINDOW)
+                               TARGET_WINDOW - 1, TARGET_WINDOW, start_shift(start, t0, t1))
         _neutral_window_pass(zt, ht, p0, p1, zs, hinv_s, m, vol, v, c, start, rho_out, v_out,
                              c_out)
         for r0, r1 in ((t0, p0), (p1, t1)):       # the targets outside the window's run

@@ -200,3 +200,40 @@ def test_number_density_h_at_free_ends_trims_the_vectorised_run():
         number_density_h(z, z, 0, n, h_general, 1.2, 1e-8, 50, dens, it, start, False)
     assert np.array_equal(h_self, h_general), \
         f"self-source solve differs by {np.max(np.abs(h_self / h_general - 1.0)):.2e}"
+
+
+@pytest.mark.parametrize("reaches", ["sources", "support"])
+def test_shifted_window_check_agrees_with_the_gathered_one(reaches):
+    """Where every target's start is ``t + shift`` (alternating species), the contiguous
+    window check gives the same verdict as the gathered one, for windows that hold the
+    pairs and windows that do not (wide supports here and there, ends of the set), with
+    the sources as their own reaches (the number-density sums) or their support reaches."""
+    from slabsph.neighbours import (pair_window_covers, shifted_window_covers, start_shift,
+                                    support_reach)
+
+    rng = np.random.default_rng(11)
+    ns = 600
+    zs = np.arange(ns) + 0.2 * rng.uniform(-0.5, 0.5, ns)
+    hs = 1.2 * rng.uniform(0.8, 1.2, ns)
+    hs[rng.integers(0, ns, 6)] *= 3.0
+    zt = 0.5 * (zs[:-1] + zs[1:])
+    ht = 1.2 * rng.uniform(0.8, 1.2, zt.size)
+    ht[rng.integers(0, zt.size, 6)] *= 2.0
+    start = np.searchsorted(zs, zt, side="left")
+    if reaches == "sources":
+        right, left = zs, zs
+    else:
+        right, left = np.empty(ns), np.empty(ns)
+        support_reach(zs, hs, right, left)
+    verdicts = {True: 0, False: 0}
+    for t0 in list(range(0, zt.size, 20)) + [zt.size - 3]:
+        for length in (1, 7, 20):
+            t1 = min(t0 + length, zt.size)
+            shift = start_shift(start, t0, t1)
+            assert shift == 1, f"alternating species: shift {shift} at t = {t0}"
+            for width in (2, 3, 4):
+                gathered = pair_window_covers(zt, ht, zs, right, left, start, t0, t1, width)
+                shifted = shifted_window_covers(zt, ht, zs, right, left, t0, t1, shift, width)
+                assert gathered == shifted, f"targets {t0}..{t1}, width {width}: {gathered} vs {shifted}"
+                verdicts[gathered] += 1
+    assert min(verdicts.values()) > 10, f"both verdicts should occur: {verdicts}"
