@@ -339,8 +339,40 @@ def _window_covers(zt, ht, zs, right_reach, left_reach, start, t0, t1, width, sh
     return shifted_window_covers(zt, ht, zs, right_reach, left_reach, t0, t1, shift, width)
 
 
+#: Sources on either side whose counts give the ranges of :func:`pair_ranges` of targets
+#: that are the sources (a support holds 2.4 spacings where they are regular).
+SELF_RANGE_WINDOW = 3
+
+
+@njit(cache=True, inline="always")
+def _self_window_ranges(z, h, right_reach, left_reach, t0, t1, width, lo, hi):
+    """:func:`searched_ranges` of targets ``[t0, t1)`` that are the sorted sources
+    themselves, where ``width`` places on either side hold every target's pairs
+    (:func:`shifted_window_covers` with shift 0). The four searches become counts over that
+    window, and the loop vectorises: ``z`` and the reaches are sorted and the window brackets
+    each answer, so the counts are the searches' results exactly."""
+    for t in range(t0, t1):
+        tu = np.uintp(t)
+        zt_ = z[tu]
+        radius = SUPPORT * h[tu]
+        below = 0                  # left of t within 2 h_t: at or below z_t - 2 h_t
+        reach_below = 0            # left of t, not reaching z_t
+        above = 0
+        reach_above = 0
+        for d in range(1, width + 1):
+            b = tu - np.uintp(d)
+            below += 1 if z[b] <= zt_ - radius else 0
+            reach_below += 1 if right_reach[b] <= zt_ else 0
+        for d in range(1, width):
+            b = tu + np.uintp(d)
+            above += 1 if z[b] < zt_ + radius else 0
+            reach_above += 1 if left_reach[b] < zt_ else 0
+        lo[tu] = t - width + min(below, reach_below)
+        hi[tu] = t + 1 + max(above, reach_above)
+
+
 @njit(cache=True, parallel=True)
-def pair_ranges(zt, ht, zs, hs, lo, hi, right_reach, left_reach):
+def pair_ranges(zt, ht, zs, hs, lo, hi, right_reach, left_reach, self_sources=False):
     """Ranges ``[lo_t, hi_t)`` of sorted sources with ``|z_t - z_s| < 2 max(h_t, h_s)``;
     ``right_reach``, ``left_reach`` (as long as the sources) are work arrays that take the
     sources' :func:`support_reach`.
@@ -352,14 +384,23 @@ def pair_ranges(zt, ht, zs, hs, lo, hi, right_reach, left_reach):
     zero kernel weight and are skipped by the pair loops. Targets need not be sorted.
 
     The four searches return exactly what ``np.searchsorted`` would. Targets are handled
-    in chunks of ``_CHUNK`` in parallel (:func:`searched_ranges`).
+    in chunks of ``_CHUNK`` in parallel (:func:`searched_ranges`). ``self_sources``: the
+    targets are the sources (``zt`` is ``zs``); a chunk whose pairs lie within
+    :data:`SELF_RANGE_WINDOW` places of each target counts them there instead
+    (:func:`_self_window_ranges`, the same ranges).
     """
     nt = zt.shape[0]
     support_reach(zs, hs, right_reach, left_reach)
     n_chunks = (nt + _CHUNK - 1) // _CHUNK
     for c in prange(n_chunks):
         t0 = c * _CHUNK
-        searched_ranges(zt, ht, zs, right_reach, left_reach, t0, min(t0 + _CHUNK, nt), lo, hi)
+        t1 = min(t0 + _CHUNK, nt)
+        if self_sources and shifted_window_covers(zt, ht, zs, right_reach, left_reach, t0, t1, 0,
+                                                  SELF_RANGE_WINDOW):
+            _self_window_ranges(zt, ht, right_reach, left_reach, t0, t1, SELF_RANGE_WINDOW, lo,
+                                hi)
+        else:
+            searched_ranges(zt, ht, zs, right_reach, left_reach, t0, t1, lo, hi)
 
 
 @njit(cache=True, inline="always", fastmath=FASTMATH)

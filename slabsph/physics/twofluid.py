@@ -84,7 +84,8 @@ def _solve_h(zt, zs, first, last, h, prm, what, work, start):
 
 def _ranges(zt, ht, zs, hs, work, name):
     lo, hi = work.many((name + "_lo", name + "_hi"), zt.shape[0], np.int64)
-    pair_ranges(zt, ht, zs, hs, lo, hi, *work.many(("right_reach", "left_reach"), zs.shape[0]))
+    pair_ranges(zt, ht, zs, hs, lo, hi, *work.many(("right_reach", "left_reach"), zs.shape[0]),
+                zt is zs)
     return lo, hi
 
 

@@ -24,14 +24,23 @@ def _inputs(kind, n, rng):
     return z, h
 
 
+@pytest.mark.parametrize("self_sources", [False, True])
 @pytest.mark.parametrize("kind", ["random", "clustered", "sorted", "jittered"])
-def test_ranges_match_brute_force(kind):
+def test_ranges_match_brute_force(kind, self_sources):
+    """Ranges of the particles among themselves, by searches or (``self_sources``, where a
+    window of 3 places holds the pairs: the jittered lattice) by counts over that window;
+    these must be the searches' ranges exactly."""
     rng = np.random.default_rng(7)
     n = 3 * _CHUNK if kind == "jittered" else 600
     z, h = _inputs(kind, n, rng)
     lo = np.empty(n, dtype=np.int64)
     hi = np.empty(n, dtype=np.int64)
-    pair_ranges(z, h, z, h, lo, hi, np.empty(z.size), np.empty(z.size))
+    pair_ranges(z, h, z, h, lo, hi, np.empty(z.size), np.empty(z.size), self_sources)
+    if self_sources:
+        lo_s, hi_s = np.empty_like(lo), np.empty_like(hi)
+        pair_ranges(z, h, z, h, lo_s, hi_s, np.empty(z.size), np.empty(z.size), False)
+        assert np.array_equal(lo, lo_s) and np.array_equal(hi, hi_s), \
+            f"windowed ranges differ from the searched ones at {np.sum((lo != lo_s) | (hi != hi_s))} targets"
     r = np.abs(z[:, None] - z[None, :])
     brute = r < 2.0 * np.maximum(h[:, None], h[None, :])
     missing = 0
