@@ -13,7 +13,8 @@ import numpy as np
 from numba import njit, prange
 
 from ..kernels import FASTMATH, NORM_1D, SUPPORT, m4_dshape_masked, m4_shape, m4_shape_masked
-from ..neighbours import search_from, searched_ranges, start_shift, support_reach, window_run
+from ..neighbours import (NO_SHIFT, search_from, searched_ranges, start_shift, support_reach,
+                          window_run)
 from .hydro import SWEEP_CHUNK, monaghan_pi_slope
 
 
@@ -50,7 +51,9 @@ def _w_sym_masked(r, hinv_1, hinv_2):
 #: (the supports hold about 2.4 neutral spacings): ``s - 4 .. s + 3`` around its first source
 #: at or right of it, ``s``. Eight sources fill one AVX-512 vector: the loop over them
 #: vectorises (24 -> 13 ns per ion), where the loop over the ions cannot, their sources'
-#: loads being gathers, which LLVM does not emit for this CPU (AMD Zen).
+#: loads being gathers, which LLVM does not emit for this CPU (AMD Zen). Where every ion's
+#: ``s`` is the same number of places along, those loads are contiguous, and the loop over
+#: the ions vectorises instead (:func:`_neutral_window_pass_shifted`, 15 -> 8 ns per ion).
 TARGET_WINDOW = 4
 #: Targets per parallel chunk of :func:`neutrals_at_targets`.
 _TARGET_CHUNK = 256
@@ -90,6 +93,43 @@ def _neutral_window_pass(zt, ht, t0, t1, zs, hinv_s, m, vol, v, c, start, rho_ou
         _store_neutral_state(t, rho_t, num_v, num_c, den, rho_out, v_out, c_out)
 
 
+@njit(cache=True, inline="always", fastmath=FASTMATH)
+def _neutral_pair(zt_, hinv_t, s, zs, hinv_s, m, vol, v, c):
+    """What source ``s`` adds to the sums of :func:`_neutral_window_pass`: ``(m w, V w,
+    V w v, V w c)``."""
+    w = _w_sym_masked(abs(zt_ - zs[s]), hinv_t, hinv_s[s])
+    wv = vol[s] * w
+    return m[s] * w, wv, wv * v[s], wv * c[s]
+
+
+@njit(cache=True, inline="always", fastmath=FASTMATH)
+def _neutral_window_pass_shifted(zt, ht, t0, t1, zs, hinv_s, m, vol, v, c, shift, rho_out,
+                                 v_out, c_out):
+    """:func:`_neutral_window_pass` of targets whose first source at or right of them is
+    ``start[t] = t + shift`` (ions and neutrals that alternate, as in the seed slab): the
+    sources' loads are contiguous from target to target, and the loop over the targets
+    vectorises (inlined into the parallel kernel, the eight sources written out)."""
+    one = np.uintp(1)
+    for t in range(t0, t1):
+        tu = np.uintp(t)
+        zt_ = zt[tu]
+        hinv_t = 1.0 / ht[tu]
+        s = np.uintp(t + shift - TARGET_WINDOW)
+        r0, d0, v0, c0 = _neutral_pair(zt_, hinv_t, s, zs, hinv_s, m, vol, v, c)
+        r1, d1, v1, c1 = _neutral_pair(zt_, hinv_t, s + one, zs, hinv_s, m, vol, v, c)
+        r2, d2, v2, c2 = _neutral_pair(zt_, hinv_t, s + np.uintp(2), zs, hinv_s, m, vol, v, c)
+        r3, d3, v3, c3 = _neutral_pair(zt_, hinv_t, s + np.uintp(3), zs, hinv_s, m, vol, v, c)
+        r4, d4, v4, c4 = _neutral_pair(zt_, hinv_t, s + np.uintp(4), zs, hinv_s, m, vol, v, c)
+        r5, d5, v5, c5 = _neutral_pair(zt_, hinv_t, s + np.uintp(5), zs, hinv_s, m, vol, v, c)
+        r6, d6, v6, c6 = _neutral_pair(zt_, hinv_t, s + np.uintp(6), zs, hinv_s, m, vol, v, c)
+        r7, d7, v7, c7 = _neutral_pair(zt_, hinv_t, s + np.uintp(7), zs, hinv_s, m, vol, v, c)
+        _store_neutral_state(tu, ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7)),
+                             ((v0 + v1) + (v2 + v3)) + ((v4 + v5) + (v6 + v7)),
+                             ((c0 + c1) + (c2 + c3)) + ((c4 + c5) + (c6 + c7)),
+                             ((d0 + d1) + (d2 + d3)) + ((d4 + d5) + (d6 + d7)),
+                             rho_out, v_out, c_out)
+
+
 @njit(cache=True, fastmath=FASTMATH)
 def _neutral_range_sums(zt, ht, t0, t1, zs, hinv_s, m, vol, v, c, lo, hi, rho_out, v_out,
                         c_out):
@@ -126,8 +166,9 @@ def neutrals_at_targets(zt, ht, first, last, zs, hs, hinv_s, m, vol, v, c, start
     chunk, or of all but a few at one end (:func:`slabsph.neighbours.window_run`, with the
     sources' reaches, which go into ``right_reach``, ``left_reach``; checked with contiguous
     loads where the targets' starts are shifted alike), the sums run over
-    that fixed window (vectorised over its sources); the other targets find their pair
-    ranges (into ``lo``, ``hi``) and sum them.
+    that fixed window (vectorised over its sources, or over the targets where their starts
+    are shifted alike); the other targets find their pair ranges (into ``lo``, ``hi``) and
+    sum them.
     """
     support_reach(zs, hs, right_reach, left_reach)
     n_chunks = (last - first + _TARGET_CHUNK - 1) // _TARGET_CHUNK
@@ -135,10 +176,15 @@ def neutrals_at_targets(zt, ht, first, last, zs, hs, hinv_s, m, vol, v, c, start
         t0 = first + ch * _TARGET_CHUNK
         t1 = min(t0 + _TARGET_CHUNK, last)
         # (a width of 3 implies 4 but where the sources end; either fits the 8-source pass)
+        shift = start_shift(start, t0, t1)
         p0, p1, _ = window_run(zt, ht, zs, right_reach, left_reach, start, t0, t1,
-                               TARGET_WINDOW - 1, TARGET_WINDOW, start_shift(start, t0, t1))
-        _neutral_window_pass(zt, ht, p0, p1, zs, hinv_s, m, vol, v, c, start, rho_out, v_out,
-                             c_out)
+                               TARGET_WINDOW - 1, TARGET_WINDOW, shift)
+        if shift == NO_SHIFT:
+            _neutral_window_pass(zt, ht, p0, p1, zs, hinv_s, m, vol, v, c, start, rho_out,
+                                 v_out, c_out)
+        else:
+            _neutral_window_pass_shifted(zt, ht, p0, p1, zs, hinv_s, m, vol, v, c, shift,
+                                         rho_out, v_out, c_out)
         for r0, r1 in ((t0, p0), (p1, t1)):       # the targets outside the window's run
             if r1 > r0:
                 searched_ranges(zt, ht, zs, right_reach, left_reach, r0, r1, lo, hi)

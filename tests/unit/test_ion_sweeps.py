@@ -167,13 +167,15 @@ def _check_neutrals_at_targets(zt, ht, zs, hs, m, rho, v, c, start, what):
         assert err < 1e-12, f"{name} at the ions off by {err:.2e} ({what})"
 
 
-@pytest.mark.parametrize("clustered", [False, True])
-def test_neutrals_at_targets_against_all_pairs(clustered):
+@pytest.mark.parametrize("clustered, alternating", [(False, False), (True, False), (False, True)])
+def test_neutrals_at_targets_against_all_pairs(clustered, alternating):
     """Density, velocity and sound speed of the neutrals at the ions against all-pairs sums
     of the symmetrised kernel: on jittered lattices of the same spacing the chunks take the
     fixed-window pass (checked), and a 3x denser stretch sends some chunks through the
-    searched pair ranges."""
-    from slabsph.neighbours import support_reach, window_run
+    searched pair ranges. With ``alternating`` ions and neutrals (each ion's first neutral
+    on its right one place further along, as in the seed slab) the pass runs over the ions
+    with contiguous loads."""
+    from slabsph.neighbours import NO_SHIFT, start_shift, support_reach, window_run
     from slabsph.physics.ambipolar import TARGET_WINDOW, _TARGET_CHUNK
 
     rng = np.random.default_rng(17 + clustered)
@@ -184,13 +186,16 @@ def test_neutrals_at_targets_against_all_pairs(clustered):
     zs = np.cumsum(spacing) + 0.2 * spacing * rng.uniform(-0.5, 0.5, ns)
     hs = 1.2 * spacing * rng.uniform(0.97, 1.03, ns)
     zt = np.sort(rng.uniform(zs[3], zs[-4], ns - 20))
+    if alternating:
+        zt = 0.5 * (zs[5:-5] + zs[6:-4]) + 0.05 * rng.uniform(-1.0, 1.0, ns - 10)
     ht = np.interp(zt, zs, hs) * rng.uniform(0.97, 1.03, zt.size)
     m = rng.uniform(0.8, 1.2, ns)
     rho = rng.uniform(0.9, 1.1, ns)
     v = np.sin(zs / 40.0)
     c = 1.0 + 0.2 * np.cos(zs / 25.0)
     start = np.searchsorted(zs, zt, side="left")
-    _check_neutrals_at_targets(zt, ht, zs, hs, m, rho, v, c, start, f"clustered={clustered}")
+    _check_neutrals_at_targets(zt, ht, zs, hs, m, rho, v, c, start,
+                               f"clustered={clustered}, alternating={alternating}")
     right, left = np.empty(ns), np.empty(ns)
     support_reach(zs, hs, right, left)
     chunks = [(t0, min(t0 + _TARGET_CHUNK, zt.size)) for t0 in range(0, zt.size, _TARGET_CHUNK)]
@@ -198,6 +203,8 @@ def test_neutrals_at_targets_against_all_pairs(clustered):
                        TARGET_WINDOW)[:2] == (t0, t1) for t0, t1 in chunks]
     # every chunk on the regular lattice; around the denser stretch some chunks but not all
     assert (any(fits) and not all(fits)) if clustered else all(fits), fits
+    shifted = [start_shift(start, t0, t1) != NO_SHIFT for t0, t1 in chunks]
+    assert all(shifted) if alternating else not any(shifted), shifted
 
 
 def test_neutrals_at_targets_at_free_ends_against_all_pairs():
