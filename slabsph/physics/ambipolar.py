@@ -453,13 +453,15 @@ _NEVILLE_CHUNK = 512
 
 
 @njit(cache=True, inline="always")
-def _neville4_pass(zq, zs, fs, start, q0, q1, out):
+def _neville4_pass(zq, zs, fs, start, q0, q1, contiguous, shift, out):
     """:func:`neville_interpolate` through 4 points (the default), written out: the loop
-    over the queries vectorises. The operations are those of the general tableau."""
+    over the queries vectorises. The operations are those of the general tableau.
+    ``contiguous`` (a constant): every query's first point is ``start[q] = q + shift``, so
+    the points are loaded contiguously, not gathered."""
     for q in range(q0, q1):
         qu = np.uintp(q)
         x = zq[qu]
-        s = np.uintp(start[qu])
+        s = np.uintp(q + shift) if contiguous else np.uintp(start[qu])
         z0 = zs[s]
         z1 = zs[s + np.uintp(1)]
         z2 = zs[s + np.uintp(2)]
@@ -497,7 +499,8 @@ def neville_interpolate(zq, zs, fs, npts, out, start):
     the drift velocity at the neutrals. Near the ends the window is shifted inwards.
     Sorted queries are handled in parallel chunks, each searching from the previous
     query's source index; ``start`` (int, as long as ``zq``) takes each query's first
-    point. Through 4 points the tableau is written out and vectorises.
+    point. Through 4 points the tableau is written out and vectorises, with contiguous
+    loads in a chunk whose queries' first points are all the same number of places along.
     """
     ns = zs.shape[0]
     nq = zq.shape[0]
@@ -511,7 +514,11 @@ def neville_interpolate(zq, zs, fs, npts, out, start):
             j = np.searchsorted(zs, zq[q]) if q == q0 else search_from(zs, zq[q], j, False)
             start[q] = min(max(j - k // 2, 0), ns - k)
         if k == 4:
-            _neville4_pass(zq, zs, fs, start, q0, q1, out)
+            shift = start_shift(start, q0, q1)
+            if shift == NO_SHIFT:
+                _neville4_pass(zq, zs, fs, start, q0, q1, False, 0, out)
+            else:          # (ions and neutrals that alternate)
+                _neville4_pass(zq, zs, fs, start, q0, q1, True, shift, out)
         else:
             _neville_tableau(zq, zs, fs, start, q0, q1, k, out)
 

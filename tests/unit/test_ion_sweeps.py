@@ -128,12 +128,15 @@ def test_summation_density_matches_all_pairs(ions):
     assert err < 1e-13, f"summation density differs from the all-pairs sum by {err:.2e}"
 
 
-@pytest.mark.parametrize("npts", [3, 4, 5])
-def test_neville_is_exact_for_polynomials_of_its_degree(npts):
+@pytest.mark.parametrize("npts, alternating", [(3, False), (4, False), (5, False), (4, True)])
+def test_neville_is_exact_for_polynomials_of_its_degree(npts, alternating):
     """Neville interpolation through ``npts`` points reproduces a polynomial of degree
     ``npts - 1`` exactly (to round-off), at queries between and beyond the sources (the
     window shifted inwards at the ends); several chunks, and both the written-out 4-point
-    pass and the general tableau."""
+    pass and the general tableau. ``alternating`` queries (one between each two sources,
+    as the neutrals among the ions of the seed slab) take the pass's contiguous form in the
+    inner chunks."""
+    from slabsph.neighbours import NO_SHIFT, start_shift
     from slabsph.physics.ambipolar import _NEVILLE_CHUNK, neville_interpolate
 
     rng = np.random.default_rng(npts)
@@ -142,8 +145,13 @@ def test_neville_is_exact_for_polynomials_of_its_degree(npts):
     coeffs = rng.uniform(-1.0, 1.0, npts)
     fs = np.polyval(coeffs, zs)
     zq = np.sort(rng.uniform(-0.01, 1.01, 2 * _NEVILLE_CHUNK + 31))
+    if alternating:
+        zq = np.concatenate([[-0.01], 0.5 * (zs[:-1] + zs[1:]), [1.01]])
     out = np.empty(zq.size)
-    neville_interpolate(zq, zs, fs, npts, out, np.empty(zq.size, np.int64))
+    start = np.empty(zq.size, np.int64)
+    neville_interpolate(zq, zs, fs, npts, out, start)
+    if alternating:
+        assert start_shift(start, _NEVILLE_CHUNK, 2 * _NEVILLE_CHUNK) != NO_SHIFT, "inner chunk not contiguous"
     err = np.max(np.abs(out - np.polyval(coeffs, zq)))
     assert err < 1e-10, f"Neville through {npts} points off by {err:.2e} on a degree-{npts - 1} polynomial"
 
