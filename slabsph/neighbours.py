@@ -567,18 +567,21 @@ WINDOW_TRIM = 16
 
 @njit(cache=True)
 def window_run(zt, ht, zs, right_reach, left_reach, start, t0, t1, w_min, w_max,
-               shift=NO_SHIFT):
-    """``(p0, p1, width)``: the targets ``[p0, p1)`` of the chunk ``[t0, t1)`` whose pairs a
-    window of ``width`` (``w_min .. w_max``, the narrowest that does) sources on either
-    side holds (:func:`pair_window_covers`; :func:`shifted_window_covers` given the
-    ``shift`` of every target's start): the whole chunk, or the chunk less
-    :data:`WINDOW_TRIM` targets at one end; ``(t0, t0, 0)`` if neither."""
+               shifted=False):
+    """``(p0, p1, width, shift)``: the targets ``[p0, p1)`` of the chunk ``[t0, t1)`` whose
+    pairs a window of ``width`` (``w_min .. w_max``, the narrowest that does) sources on
+    either side holds (:func:`pair_window_covers`): the whole chunk, or the chunk less
+    :data:`WINDOW_TRIM` targets at one end; ``(t0, t0, 0, NO_SHIFT)`` if neither. With
+    ``shifted``, ``shift`` is that of the run's starts (:func:`start_shift`; the window is
+    then checked with contiguous loads, :func:`shifted_window_covers`), else
+    :data:`NO_SHIFT`."""
     trim = min(WINDOW_TRIM, t1 - t0)
     for lo, hi in ((t0, t1), (t0 + trim, t1), (t0, t1 - trim)):
+        shift = start_shift(start, lo, hi) if shifted and hi > lo else NO_SHIFT
         for width in range(w_min, w_max + 1):
             if _window_covers(zt, ht, zs, right_reach, left_reach, start, lo, hi, width, shift):
-                return lo, hi, width
-    return t0, t0, 0
+                return lo, hi, width, shift
+    return t0, t0, 0, NO_SHIFT
 
 
 #: Vectorised Halley passes of :func:`number_density_h` before the targets still pending
@@ -619,7 +622,7 @@ def number_density_h(zt, zs, first, last, h, eta, tol, max_iter, n_out, n_iter, 
     (:func:`_number_walk`). ``n_iter[t]`` counts the iterations, -1 where the solve failed;
     returns the number of failed solves.
 
-    Where every target of the chunk has its start the same number of places along
+    Where every target of the run has its start the same number of places along
     (``start[t] = t + shift``: the targets themselves, or two species that alternate, as
     the seed slab's ions and neutrals do), the window checks and the passes load the
     windows contiguously instead of gathering them (:func:`shifted_window_covers`); a chunk
@@ -645,9 +648,8 @@ def number_density_h(zt, zs, first, last, h, eta, tol, max_iter, n_out, n_iter, 
             for t in range(t0 + 1, t1):
                 s = search_from(zs, zt[t], s, False)
                 start[t] = s
-        shift = start_shift(start, t0, t1)
+        p0, p1, width, shift = window_run(zt, h, zs, zs, zs, start, t0, t1, 3, 4, True)
         contiguous = shift != NO_SHIFT
-        p0, p1, width = window_run(zt, h, zs, zs, zs, start, t0, t1, 3, 4, shift)
         passes = 0
         for n_pass in range(1, NUMBER_PASSES + 1):
             # (a later pass only where the window still holds the pairs at the new h)

@@ -176,9 +176,8 @@ def neutrals_at_targets(zt, ht, first, last, zs, hs, hinv_s, m, vol, v, c, start
         t0 = first + ch * _TARGET_CHUNK
         t1 = min(t0 + _TARGET_CHUNK, last)
         # (a width of 3 implies 4 but where the sources end; either fits the 8-source pass)
-        shift = start_shift(start, t0, t1)
-        p0, p1, _ = window_run(zt, ht, zs, right_reach, left_reach, start, t0, t1,
-                               TARGET_WINDOW - 1, TARGET_WINDOW, shift)
+        p0, p1, _, shift = window_run(zt, ht, zs, right_reach, left_reach, start, t0, t1,
+                                      TARGET_WINDOW - 1, TARGET_WINDOW, True)
         if shift == NO_SHIFT:
             _neutral_window_pass(zt, ht, p0, p1, zs, hinv_s, m, vol, v, c, start, rho_out,
                                  v_out, c_out)

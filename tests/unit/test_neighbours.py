@@ -195,7 +195,7 @@ def test_number_density_h_at_free_ends_trims_the_vectorised_run():
         assert np.all(it > 0), f"{np.sum(it <= 0)} solves failed"
     err = np.max(np.abs(h * _brute_number_density(z, z, h) / 1.2 - 1.0))
     assert err < 1e-8, f"h n(h) / eta - 1 up to {err:.2e}"
-    runs = [window_run(z, h, z, z, z, start, t0, min(t0 + _CHUNK, n), 3, 4)
+    runs = [window_run(z, h, z, z, z, start, t0, min(t0 + _CHUNK, n), 3, 4)[:3]
             for t0 in (0, n - _CHUNK)]
     (p0, p1, w0), (q0, q1, w1) = runs
     assert w0 > 0 and 0 < p0 and p1 == _CHUNK, f"first chunk's vectorised run {runs[0]}"
