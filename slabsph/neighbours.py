@@ -330,10 +330,11 @@ def shifted_window_covers(zt, ht, zs, right_reach, left_reach, t0, t1, shift, wi
     return bad == 0
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _window_covers(zt, ht, zs, right_reach, left_reach, start, t0, t1, width, shift):
     """:func:`shifted_window_covers` where ``shift`` is one (not :data:`NO_SHIFT`), else
-    :func:`pair_window_covers`."""
+    :func:`pair_window_covers`. Not inlined: inlined into :func:`number_density_h`, it
+    kept LLVM from vectorising the gathered form of the pass (2.4x slower)."""
     if shift == NO_SHIFT:
         return pair_window_covers(zt, ht, zs, right_reach, left_reach, start, t0, t1, width)
     return shifted_window_covers(zt, ht, zs, right_reach, left_reach, t0, t1, shift, width)
@@ -652,8 +653,10 @@ def number_density_h(zt, zs, first, last, h, eta, tol, max_iter, n_out, n_iter, 
         contiguous = shift != NO_SHIFT
         passes = 0
         for n_pass in range(1, NUMBER_PASSES + 1):
-            # (a later pass only where the window still holds the pairs at the new h)
-            if n_pass > 1 and not (_count_pending(n_iter, p0, p1, n_pass - 1) > 0
+            # (a later pass only where it pays, over a quarter of the run pending: the pass
+            # costs as much for every target, a walk some 5 passes' worth; and only where the
+            # window still holds the pairs at the new h)
+            if n_pass > 1 and not (4 * _count_pending(n_iter, p0, p1, n_pass - 1) > p1 - p0
                                    and _window_covers(zt, h, zs, zs, zs, start, p0, p1, width,
                                                       shift)):
                 break
