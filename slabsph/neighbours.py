@@ -119,6 +119,15 @@ NO_SHIFT = np.iinfo(np.int64).min
 _SCAN_CHUNK = 4096
 
 
+@njit(cache=True, inline="always")
+def _ends_descend(z, h, ju, right, left):
+    """1 if either end of particle ``ju``'s support (``right = z + 2 h``, ``left = z - 2 h``)
+    lies before that of the particle before it, else 0."""
+    before = ju - np.uintp(1)
+    return 1 if (right < z[before] + SUPPORT * h[before]
+                 or left < z[before] - SUPPORT * h[before]) else 0
+
+
 @njit(cache=True, parallel=True)
 def supports_in_order(z, h) -> bool:
     """Whether both ends ``z_j -+ 2 h_j`` of the supports are non-decreasing along sorted
@@ -132,9 +141,7 @@ def supports_in_order(z, h) -> bool:
         count = 0
         for j in range(max(ch * _SCAN_CHUNK, 1), min((ch + 1) * _SCAN_CHUNK, n)):
             ju = np.uintp(j)
-            before = ju - np.uintp(1)
-            count += 1 if (z[ju] + SUPPORT * h[ju] < z[before] + SUPPORT * h[before]
-                           or z[ju] - SUPPORT * h[ju] < z[before] - SUPPORT * h[before]) else 0
+            count += _ends_descend(z, h, ju, z[ju] + SUPPORT * h[ju], z[ju] - SUPPORT * h[ju])
         descents[ch] = count
     total = 0
     for ch in range(n_chunks):
@@ -156,9 +163,7 @@ def _monotone_reaches(z, h, lo, hi, right_reach, left_reach):
         right_reach[ju] = right
         left_reach[ju] = left
         if j > lo:
-            before = ju - np.uintp(1)
-            descents += 1 if (right < z[before] + SUPPORT * h[before]
-                              or left < z[before] - SUPPORT * h[before]) else 0
+            descents += _ends_descend(z, h, ju, right, left)
     return descents == 0
 
 
@@ -627,9 +632,10 @@ def number_density_h(zt, zs, first, last, h, eta, tol, max_iter, n_out, n_iter, 
     (``start[t] = t + shift``: the targets themselves, or two species that alternate, as
     the seed slab's ions and neutrals do), the window checks and the passes load the
     windows contiguously instead of gathering them (:func:`shifted_window_covers`); a chunk
-    that the passes solved entirely skips the walks' loop. ``self_sources``: the sources are the targets (``zt`` is ``zs``); each
-    target is then its own start (the walks and windows need a source at or right of the
-    target, not the first), found without searches.
+    that the passes solved entirely skips the walks' loop. ``self_sources``: the sources
+    are the targets (``zt`` is ``zs``); each target is then its own start (the walks and
+    windows need a source at or right of the target, not the first), found without
+    searches.
     """
     n_targets = last - first
     n_chunks = (n_targets + _NUMBER_CHUNK - 1) // _NUMBER_CHUNK

@@ -73,7 +73,9 @@ def _neutral_window_pass(zt, ht, t0, t1, zs, hinv_s, m, vol, v, c, start, rho_ou
     ``2 TARGET_WINDOW`` sources ``s - 4 .. s + 3`` around each target's first source at or
     right of it (``s = start[t]``), with the masked kernel (sources outside the supports
     add zero). Not inlined (inlined into the parallel kernel, the loop did not vectorise),
-    and with NumPy's error model (no zero-division check in the loop)."""
+    and with NumPy's error model (no zero-division check in the loop). Its pair sum is
+    written out, not :func:`_neutral_pair`: with that call the loop over the sources did
+    not vectorise."""
     for t in range(t0, t1):
         zt_ = zt[t]
         hinv_t = 1.0 / ht[t]
