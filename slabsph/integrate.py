@@ -121,36 +121,36 @@ def _close_chunk(i0, i1, scheme, kick, evolve_u, dt, inv_dt, have_history, switc
     return rate_c, rate_a
 
 
-@njit(cache=True, parallel=True, fastmath=vecmath.CALLER_FASTMATH)
-def _close_step(kick, evolve_u, dt, have_history, switch, limits, v, acc, v_half, u, dudt,
-                u_half, alpha, divv, divv_old, h, c, mu_max, B, rho):
-    """The closing pass of :func:`close_step`; returns the two time-step minima. The chunk
-    loop is compiled once per switch scheme, with the scheme a constant: where it is not,
-    the vectorised loop evaluates both schemes' branches (each with an ``exp``) for every
-    particle."""
-    scheme = switch[0]
-    inv_dt = 1.0 / dt if dt > 0.0 else 0.0
-    n = v.shape[0]
-    n_chunks = (n + CHUNK - 1) // CHUNK
-    cour = np.empty(max(n_chunks, 1))
-    accel = np.empty(max(n_chunks, 1))
-    for k in prange(n_chunks):
-        i0 = k * CHUNK
-        i1 = min(i0 + CHUNK, n)
-        if scheme == 2:
-            keys = _close_chunk(i0, i1, 2, kick, evolve_u, dt, inv_dt, have_history, switch,
-                                limits, v, acc, v_half, u, dudt, u_half, alpha, divv, divv_old,
-                                h, c, mu_max, B, rho)
-        elif scheme == 1:
-            keys = _close_chunk(i0, i1, 1, kick, evolve_u, dt, inv_dt, have_history, switch,
-                                limits, v, acc, v_half, u, dudt, u_half, alpha, divv, divv_old,
-                                h, c, mu_max, B, rho)
-        else:
-            keys = _close_chunk(i0, i1, 0, kick, evolve_u, dt, inv_dt, have_history, switch,
-                                limits, v, acc, v_half, u, dudt, u_half, alpha, divv, divv_old,
-                                h, c, mu_max, B, rho)
-        cour[k], accel[k] = limits_from_rates(keys[0], keys[1])
-    return smallest(cour, n_chunks), smallest(accel, n_chunks)
+def _compile_close_step(scheme: int):
+    """The closing pass of :func:`close_step` for the switch scheme ``scheme``; it returns
+    the two time-step minima. The scheme is a constant of the compiled loop: where it is
+    not, the vectorised loop evaluates both schemes' branches (each with an ``exp``) for
+    every particle. One function per scheme, so that a run compiles only its own (each
+    copy costs seconds of a cold start)."""
+
+    @njit(cache=True, parallel=True, fastmath=vecmath.CALLER_FASTMATH)
+    def close_pass(kick, evolve_u, dt, have_history, switch, limits, v, acc, v_half, u, dudt,
+                   u_half, alpha, divv, divv_old, h, c, mu_max, B, rho):
+        inv_dt = 1.0 / dt if dt > 0.0 else 0.0
+        n = v.shape[0]
+        n_chunks = (n + CHUNK - 1) // CHUNK
+        cour = np.empty(max(n_chunks, 1))
+        accel = np.empty(max(n_chunks, 1))
+        for k in prange(n_chunks):
+            i0 = k * CHUNK
+            i1 = min(i0 + CHUNK, n)
+            keys = _close_chunk(i0, i1, scheme, kick, evolve_u, dt, inv_dt, have_history,
+                                switch, limits, v, acc, v_half, u, dudt, u_half, alpha, divv,
+                                divv_old, h, c, mu_max, B, rho)
+            cour[k], accel[k] = limits_from_rates(keys[0], keys[1])
+        return smallest(cour, n_chunks), smallest(accel, n_chunks)
+
+    return close_pass
+
+
+#: :func:`_compile_close_step` of each switch scheme (0 constant alpha, 1 and 2 the switches
+#: of :func:`slabsph.physics.hydro.switched_alpha`).
+_CLOSE_PASSES = {scheme: _compile_close_step(scheme) for scheme in (0, 1, 2)}
 
 
 def close_step(ps, dt: float, kick: bool, evolve_u: bool, have_history: bool, switch: tuple,
@@ -167,11 +167,12 @@ def close_step(ps, dt: float, kick: bool, evolve_u: bool, have_history: bool, sw
     """
     scheme, alpha_max, alpha_min, decay = switch
     paper, beta_over_alpha, with_alfven = limits
-    cour, accel = _close_step(bool(kick), bool(evolve_u), float(dt), bool(have_history),
-                              (int(scheme), float(alpha_max), float(alpha_min), float(decay)),
-                              (bool(paper), float(beta_over_alpha), bool(with_alfven)),
-                              ps.v, ps.acc, ps.v_half, ps.u, ps.dudt, ps.u_half, ps.alpha,
-                              ps.divv, ps.divv_old, ps.h, ps.c, ps.mu_max, ps.B, ps.rho)
+    close_pass = _CLOSE_PASSES[int(scheme)]
+    cour, accel = close_pass(bool(kick), bool(evolve_u), float(dt), bool(have_history),
+                             (int(scheme), float(alpha_max), float(alpha_min), float(decay)),
+                             (bool(paper), float(beta_over_alpha), bool(with_alfven)),
+                             ps.v, ps.acc, ps.v_half, ps.u, ps.dudt, ps.u_half, ps.alpha,
+                             ps.divv, ps.divv_old, ps.h, ps.c, ps.mu_max, ps.B, ps.rho)
     return float(cour), float(accel)
 
 
