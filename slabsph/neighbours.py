@@ -391,9 +391,10 @@ def pair_ranges(zt, ht, zs, hs, lo, hi, right_reach, left_reach, self_sources=Fa
 
     The four searches return exactly what ``np.searchsorted`` would. Targets are handled
     in chunks of ``_CHUNK`` in parallel (:func:`searched_ranges`). ``self_sources``: the
-    targets are the sources (``zt`` is ``zs``); a chunk whose pairs lie within
-    :data:`SELF_RANGE_WINDOW` places of each target counts them there instead
-    (:func:`_self_window_ranges`, the same ranges).
+    targets are the sources (``zt`` is ``zs``); where the pairs of a chunk's targets lie
+    within :data:`SELF_RANGE_WINDOW` places of each (or do once :data:`WINDOW_TRIM` targets
+    at one end are left out, as next to a free surface), it counts them there instead
+    (:func:`_self_window_ranges`, the same ranges) and searches for the rest.
     """
     nt = zt.shape[0]
     support_reach(zs, hs, right_reach, left_reach)
@@ -401,12 +402,19 @@ def pair_ranges(zt, ht, zs, hs, lo, hi, right_reach, left_reach, self_sources=Fa
     for c in prange(n_chunks):
         t0 = c * _CHUNK
         t1 = min(t0 + _CHUNK, nt)
-        if self_sources and shifted_window_covers(zt, ht, zs, right_reach, left_reach, t0, t1, 0,
-                                                  SELF_RANGE_WINDOW):
-            _self_window_ranges(zt, ht, right_reach, left_reach, t0, t1, SELF_RANGE_WINDOW, lo,
+        p0 = p1 = t0               # the run of targets with windowed ranges
+        if self_sources:
+            trim = min(WINDOW_TRIM, t1 - t0)
+            for a, b in ((t0, t1), (t0 + trim, t1), (t0, t1 - trim)):
+                if shifted_window_covers(zt, ht, zs, right_reach, left_reach, a, b, 0,
+                                         SELF_RANGE_WINDOW):
+                    p0, p1 = a, b
+                    break
+        if p1 > p0:
+            _self_window_ranges(zt, ht, right_reach, left_reach, p0, p1, SELF_RANGE_WINDOW, lo,
                                 hi)
-        else:
-            searched_ranges(zt, ht, zs, right_reach, left_reach, t0, t1, lo, hi)
+        searched_ranges(zt, ht, zs, right_reach, left_reach, t0, p0, lo, hi)
+        searched_ranges(zt, ht, zs, right_reach, left_reach, p1, t1, lo, hi)
 
 
 @njit(cache=True, inline="always", fastmath=FASTMATH)
@@ -566,6 +574,25 @@ def _number_walks(zt, zs, t0, t1, p0, p1, start, h, eta, accept, max_iter, n_out
     return bad
 
 
+@njit(cache=True, inline="always")
+def _extrapolate_guesses(h, h_rate, t0, t1, dt):
+    """``h += dt h_rate`` for the targets ``[t0, t1)``, kept within a factor 2 of ``h``;
+    ``h_rate`` keeps the old ``h`` for :func:`_update_rates` (vectorises)."""
+    for t in range(t0, t1):
+        tu = np.uintp(t)
+        old = h[tu]
+        h[tu] = min(max(old + dt * h_rate[tu], 0.5 * old), 2.0 * old)
+        h_rate[tu] = old
+
+
+@njit(cache=True, inline="always")
+def _update_rates(h, h_rate, t0, t1, inv_dt):
+    """``h_rate = (h - h_old) / dt``, with ``h_old`` where :func:`_extrapolate_guesses` left it."""
+    for t in range(t0, t1):
+        tu = np.uintp(t)
+        h_rate[tu] = (h[tu] - h_rate[tu]) * inv_dt
+
+
 #: Targets trimmed off either end of a chunk whose window check fails, before the check is
 #: tried again (the targets next to a free surface, where the spacing grows, walk).
 WINDOW_TRIM = 16
@@ -607,7 +634,7 @@ def _count_pending(n_iter, t0, t1, n_pass):
 
 @njit(cache=True, parallel=True)
 def number_density_h(zt, zs, first, last, h, eta, tol, max_iter, n_out, n_iter, start,
-                     self_sources=False):
+                     self_sources=False, h_rate=None, dt=0.0):
     """Solve ``h_t = eta / n_t`` with ``n_t = sum_s W(|z_t - z_s|, h_t)`` for targets
     ``first <= t < last`` against sorted sources (which may be the targets themselves).
 
@@ -636,16 +663,26 @@ def number_density_h(zt, zs, first, last, h, eta, tol, max_iter, n_out, n_iter, 
     are the targets (``zt`` is ``zs``); each target is then its own start (the walks and
     windows need a source at or right of the target, not the first), found without
     searches.
+
+    ``h_rate`` (indexed like ``h``), with ``dt > 0``: the guesses are extrapolated from the
+    rate of the previous solve, ``h += dt h_rate`` (:func:`_extrapolate_guesses`; within a
+    factor 2 of ``h``), and ``h_rate`` takes the change of this solve over ``dt``. From
+    the previous step's h alone, a coarse slab's cross-species solves leave a tenth of their
+    targets for a second iteration; extrapolated, none.
     """
     n_targets = last - first
     n_chunks = (n_targets + _NUMBER_CHUNK - 1) // _NUMBER_CHUNK
     accept = tol ** (2.0 / 3.0)
+    predict = h_rate is not None and dt > 0.0
+    inv_dt = 1.0 / dt if dt > 0.0 else 0.0
     # (np.empty and explicit loops: with parallel=True, np.zeros and .sum() would each be
     # a parallel region of their own, some microseconds per call)
     failed = np.empty(max(n_chunks, 1), dtype=np.int64)
     for c in prange(n_chunks):
         t0 = first + c * _NUMBER_CHUNK
         t1 = min(t0 + _NUMBER_CHUNK, last)
+        if predict:
+            _extrapolate_guesses(h, h_rate, t0, t1, dt)
         if self_sources:
             for t in range(t0, t1):
                 start[t] = t
@@ -685,6 +722,8 @@ def number_density_h(zt, zs, first, last, h, eta, tol, max_iter, n_out, n_iter, 
                                       n_out, n_iter)
         else:
             failed[c] = 0          # (the walks' loop over the chunk costs 1 ns a target)
+        if predict:
+            _update_rates(h, h_rate, t0, t1, inv_dt)
     total = 0
     for c in range(n_chunks):
         total += failed[c]

@@ -89,6 +89,9 @@ class Simulation:
         # inside its evaluation once the neutrals have moved (see step()), and their count
         self._sts = self.twofluid is not None and cfg.timestep.ad_integrator == "sts"
         self._sts_pending = None
+        #: the step the evaluation in progress ends (0 outside a step): the cross-species
+        #: smoothing lengths extrapolate their guesses over it
+        self._step_dt = 0.0
         self.ad_stages_last = 0
         self.ad_stages_total = 0
         self.clock = clock or Clock()
@@ -160,7 +163,8 @@ class Simulation:
         if self._sts_pending is not None:
             pending, self._sts_pending = self._sts_pending, None
             self._drift_second_half(ps, layout, *pending)
-        self.twofluid.evaluate(ps, self.ions, layout, initial=self._initial_evaluation)
+        self.twofluid.evaluate(ps, self.ions, layout, initial=self._initial_evaluation,
+                               dt=self._step_dt)
         self._initial_evaluation = False
         return ps.a_drag
 
@@ -225,11 +229,13 @@ class Simulation:
                               ions.dBdt, ions.dBdt_start, dt, eq14)
             if not frozen:
                 self._integrator.open(self.neutrals, dt, not self.eos.isothermal)
+            self._step_dt = dt
             self.evaluate(self.neutrals)
         except SimulationError as exc:
             raise SimulationError(f"{exc} (in step {self.clock.step + 1}, from t = {self.clock.t:.6g})") from None
         finally:
             self._sts_pending = None
+            self._step_dt = 0.0
         if ions is not None and self.cfg.run.integrator == "leapfrog" and not self._sts:
             ion_corrector(ions.z, ions.v, ions.v_start, ions.B, ions.dBdt, ions.dBdt_start, dt,
                           eq14)

@@ -20,9 +20,10 @@ NEUTRAL_FIELDS = (
     # derived by the derivative evaluation
     "rho", "omega", "p", "c", "divv", "acc", "dudt", "mu_max", "h_iter",
     "B", "grav",
-    # two-fluid coupling: h for ion neighbours, ion density (eq. 4), drift interpolated
-    # from the ions, drag acceleration (eq. 11), ambipolar heating rate (eq. 28)
-    "h_x", "rho_i", "v_d", "a_drag", "heat_ad",
+    # two-fluid coupling: h for ion neighbours and its rate of change (the next step's guess),
+    # ion density (eq. 4), drift interpolated from the ions, drag acceleration (eq. 11),
+    # ambipolar heating rate (eq. 28)
+    "h_x", "h_x_rate", "rho_i", "v_d", "a_drag", "heat_ad",
     # energy source terms per unit mass: cooling Lambda (T/10K)^beta, cosmic-ray heating,
     # and the exponent beta(rho) of the cooling law (eq. 30)
     "cool", "heat_cr", "cool_beta",
@@ -32,8 +33,9 @@ NEUTRAL_FIELDS = (
 ION_FIELDS = (
     # evolved state: position, mass (updated by eq. 5), magnetic flux carried, B (eq14 mode)
     "z", "m", "phi", "B", "ids",
-    # derived: h for ions and for neutrals, densities, velocities, drift, induction rate
-    "h", "h_x", "rho_n", "rho_i", "rho_sum", "v", "v_n", "c", "v_d", "dBdt", "bared",
+    # derived: h for ions and for neutrals (and the rate of change of the latter, the next
+    # step's guess), densities, velocities, drift, induction rate
+    "h", "h_x", "h_x_rate", "rho_n", "rho_i", "rho_sum", "v", "v_n", "c", "v_d", "dBdt", "bared",
     # start-of-step rates for the trapezoidal (second-order) correction of the ion update
     "v_start", "dBdt_start",
 )

@@ -71,13 +71,20 @@ class TwoFluidParams:
                    split_drift=cfg.timestep.ad_integrator == "sts")
 
 
-def _solve_h(zt, zs, first, last, h, prm, what, work, start):
+#: ``h_rate`` of the solves that take no extrapolated guesses (an array all the same, so
+#: that :func:`number_density_h` is compiled once).
+_NO_RATE = np.empty(0)
+
+
+def _solve_h(zt, zs, first, last, h, prm, what, work, start, h_rate=_NO_RATE, dt=0.0):
     """The number-density h of targets among sources (``start`` takes each target's first
-    source at or right of it; the targets themselves where ``zs`` is ``zt``)."""
+    source at or right of it; the targets themselves where ``zs`` is ``zt``); with
+    ``h_rate`` and ``dt > 0``, from guesses extrapolated over ``dt`` (and ``h_rate``
+    updated)."""
     n_out = work.get("solve_n", zt.shape[0])
     it = work.get("solve_it", zt.shape[0], np.int64)
     if number_density_h(zt, zs, first, last, h, prm.eta, prm.h_tol, prm.h_max_iter, n_out, it,
-                        start, zs is zt):
+                        start, zs is zt, h_rate, dt):
         bad = first + int(np.argmin(it[first:last]))
         raise SmoothingLengthError(f"{what}: smoothing length did not converge at z = {zt[bad]:.6g}")
 
@@ -98,7 +105,8 @@ class TwoFluid:
         self.boundary = boundary
         self._work = arrays.WorkBuffers()
 
-    def evaluate(self, neutrals, ions, neutral_layout, initial: bool = False) -> None:
+    def evaluate(self, neutrals, ions, neutral_layout, initial: bool = False,
+                 dt: float = 0.0) -> None:
         """Fill the ion state and the neutrals' ``rho_i``, ``v_d``, ``a_drag``, ``heat_ad``.
 
         ``initial``: the set-up evaluation, where the field of ``induction = "eq14"`` runs is
@@ -106,9 +114,15 @@ class TwoFluid:
         stepped drift, ``[timestep] ad_integrator = "sts"``) the stored induction rate
         ``ions.dBdt`` is that of the transport with the neutrals, eq. (14) with ``v_n``; the
         drift's part is integrated by the super steps (:meth:`drift_rate`).
+
+        ``dt``: the step since the previous evaluation (0 outside a step). The cross-species
+        smoothing lengths start from their previous values extrapolated over it, except with
+        ``split_drift``, where the super steps have solved them since.
         """
+        split = self.params.split_drift
         ion_layout = self.ion_drift(neutrals, ions, neutral_layout, initial,
-                                    induction="neutral" if self.params.split_drift else "ion")
+                                    induction="neutral" if split else "ion",
+                                    dt=0.0 if split else dt)
         self.neutral_coupling(neutrals, ions, ion_layout)
 
     def drift_rate(self, neutrals, ions, neutral_layout):
@@ -120,13 +134,15 @@ class TwoFluid:
         return ions.v_d, (ions.dBdt if eq14 else None)
 
     def ion_drift(self, neutrals, ions, neutral_layout, initial: bool = False,
-                  induction: str | None = "ion"):
+                  induction: str | None = "ion", dt: float = 0.0):
         """The ion part (steps 1-5): sort, ghosts, smoothing lengths, neutral quantities at the
         ions, ionisation, masses, field, drift velocity, ion velocity and induction rate.
 
         ``induction``: the velocity eq. (14) is evaluated with, ``"ion"`` (eq. 13's
         ``v_n + v_d``), ``"neutral"`` (``v_n``), ``"drift"`` (``v_d``), or None to skip it.
-        Returns the ion ghost layout for :meth:`neutral_coupling`.
+        ``dt > 0``: the guesses of ``h_x`` of both species are extrapolated over ``dt`` by
+        their ``h_x_rate`` (:func:`slabsph.neighbours.number_density_h`), which takes the
+        change of this solve. Returns the ion ghost layout for :meth:`neutral_coupling`.
         """
         prm = self.params
         bnd = self.boundary
@@ -154,9 +170,10 @@ class TwoFluid:
             lay_i.collect(h_ii, ions.h)
             lay_i.fill_ghosts((h_ii,), (SCALAR,))
         start_in = work.get("start_in", ni, np.int64)     # also for the neutrals at the ions
-        _solve_h(ions.z, zn, 0, ni, ions.h_x, prm, "ions among neutrals", work, start_in)
+        _solve_h(ions.z, zn, 0, ni, ions.h_x, prm, "ions among neutrals", work, start_in,
+                 ions.h_x_rate, dt)
         _solve_h(neutrals.z, zi, 0, neutrals.n, neutrals.h_x, prm, "neutrals among ions", work,
-                 work.get("start_ni", neutrals.n, np.int64))
+                 work.get("start_ni", neutrals.n, np.int64), neutrals.h_x_rate, dt)
 
         # -- neutral quantities at the ions ------------------------------------------------
         hxn, m_n, rho_n, v_n, c_n = lay_n.extended(

@@ -28,8 +28,9 @@ def _inputs(kind, n, rng):
 @pytest.mark.parametrize("kind", ["random", "clustered", "sorted", "jittered"])
 def test_ranges_match_brute_force(kind, self_sources):
     """Ranges of the particles among themselves, by searches or (``self_sources``, where a
-    window of 3 places holds the pairs: the jittered lattice) by counts over that window;
-    these must be the searches' ranges exactly."""
+    window of 3 places holds the pairs: the jittered lattice, whose end chunks count for all
+    but their outer targets) by counts over that window; these must be the searches' ranges
+    exactly."""
     rng = np.random.default_rng(7)
     n = 3 * _CHUNK if kind == "jittered" else 600
     z, h = _inputs(kind, n, rng)
@@ -176,6 +177,42 @@ def test_number_density_h_solves_against_direct_sums(jitter, clustered, alternat
     assert one > 0.99, f"only {one:.1%} of the targets converged in one iteration"
     two = np.mean(iterations["3e-5 off"] == 2)
     assert two > 0.99, f"only {two:.1%} of the targets converged in two iterations from 3e-5 off"
+
+
+def test_number_density_h_extrapolates_its_guesses_over_the_step():
+    """Two species expanding homologously, ``z(t) = z(0) (1 + a t)``: every h grows as
+    ``1 + a t``, 3e-5 per step, beyond what one iteration accepts from the previous h. With
+    ``h_rate`` and ``dt`` the guesses are extrapolated from the previous step's change, and
+    from the third solve on every target converges in one iteration (without, in two); the
+    rate is the solve's change over ``dt``, and ``h n(h) = eta`` by direct sums."""
+    from slabsph.neighbours import _NUMBER_CHUNK as _CHUNK, number_density_h
+
+    rng = np.random.default_rng(11)
+    ns = 3 * _CHUNK
+    zs0 = np.arange(ns) + 0.05 * rng.uniform(-0.5, 0.5, ns)
+    zt0 = 0.5 * (zs0[10:-10] + zs0[11:-9])
+    dt, growth = 1.0, 3e-5
+    h_plain, h_pred = np.full(zt0.size, 1.2), np.full(zt0.size, 1.2)
+    rate = np.zeros(zt0.size)
+    dens, it, start = np.empty(zt0.size), np.zeros(zt0.size, np.int64), np.empty(zt0.size, np.int64)
+    for step in range(5):
+        scale = 1.0 + growth * step * dt
+        zs, zt = zs0 * scale, zt0 * scale
+        number_density_h(zt, zs, 0, zt.size, h_plain, 1.2, 1e-8, 50, dens, it, start)
+        plain_iterations = it.copy()
+        h_old = h_pred.copy()
+        number_density_h(zt, zs, 0, zt.size, h_pred, 1.2, 1e-8, 50, dens, it, start, False, rate,
+                         dt if step > 0 else 0.0)
+        assert np.all(it > 0), f"step {step}: {np.sum(it <= 0)} solves failed"
+        err = np.max(np.abs(h_pred * _brute_number_density(zt, zs, h_pred) / 1.2 - 1.0))
+        assert err < 1e-8, f"step {step}: h n(h) / eta - 1 up to {err:.2e}"
+        if step > 0:
+            rate_err = np.max(np.abs(rate * dt - (h_pred - h_old)))
+            assert rate_err < 1e-15 * np.max(h_pred), f"step {step}: rate off by {rate_err:.2e}"
+        if step >= 2:
+            assert np.all(plain_iterations >= 2), "the test needs steps one iteration cannot take"
+            one = np.mean(it == 1)
+            assert one == 1.0, f"step {step}: only {one:.1%} of the extrapolated solves took one iteration"
 
 
 def test_number_density_h_at_free_ends_trims_the_vectorised_run():
