@@ -56,7 +56,7 @@ def _w_sym_masked(r, hinv_1, hinv_2):
 #: the ions vectorises instead (:func:`_neutral_window_pass_shifted`, 15 -> 8 ns per ion).
 TARGET_WINDOW = 4
 #: Targets per parallel chunk of :func:`neutrals_at_targets`.
-_TARGET_CHUNK = 256
+_TARGET_CHUNK = 128
 
 
 @njit(cache=True, inline="always", fastmath=FASTMATH)
@@ -450,7 +450,7 @@ def induction_kernel(z, hinv, vol, B, v, lo, hi, first, last, correct, out):
 
 
 #: Queries per parallel chunk of :func:`neville_interpolate`.
-_NEVILLE_CHUNK = 512
+_NEVILLE_CHUNK = 128
 
 
 @njit(cache=True, inline="always")

@@ -121,7 +121,9 @@ class NeutralHydro:
         ghost layer covers the supports of ``h`` and, ``with_h_x`` (the ions' sums use this
         layout), of ``h_x``."""
         ps.sort_by_position()
-        width = 1.25 * SUPPORT * arrays.largest((ps.h, ps.h_x) if with_h_x else (ps.h,))
+        # (no layer, so no widest support, at free ends: the loop ends after one solve)
+        width = (1.25 * SUPPORT * arrays.largest((ps.h, ps.h_x) if with_h_x else (ps.h,))
+                 if self.boundary.has_ghosts else np.inf)
         prm = self.params
         for _attempt in range(8):
             if self.boundary.has_ghosts and width >= self.boundary.length:

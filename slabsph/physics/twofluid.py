@@ -155,8 +155,11 @@ class TwoFluid:
         lay_n = neutral_layout
         n_ext_n = lay_n.n_ext
         (zn,) = lay_n.extended((neutrals.z,), (POSITION,), (work.get("zn", n_ext_n),))
-        width = 1.25 * SUPPORT * arrays.largest((ions.h, ions.h_x, neutrals.h_x))
-        lay_i = bnd.ghosts(ions.z, width) if bnd.has_ghosts else bnd.ghosts(ions.z, 0.0)
+        if bnd.has_ghosts:
+            lay_i = bnd.ghosts(ions.z, 1.25 * SUPPORT * arrays.largest((ions.h, ions.h_x,
+                                                                        neutrals.h_x)))
+        else:
+            lay_i = bnd.ghosts(ions.z, 0.0)
         n_ext_i = lay_i.n_ext
         # (h_ii is ions.h itself when the ions have no ghosts, and a view of its buffer when
         # they fit in its padding: the ion-ion solve then writes ions.h)
