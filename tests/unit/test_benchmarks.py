@@ -18,9 +18,10 @@ REPO = Path(__file__).resolve().parents[2]
 CASES = ("density", "hydro_step", "twofluid_step", "startup", "memory", "seed_run", "c_reference")
 RECORD_KEYS = ("case", "status", "n", "threads", "wall_s", "steps", "ns_per_particle_step", "pairs_per_s")
 MACHINE_KEYS = ("cpu_model", "cores", "python", "numpy", "numba", "git_revision")
-#: The suite's own budget for --quick is one minute (about 35 s with a warm Numba cache on
-#: 2 cores; compiling everything from cold adds ~20 s). On an oversubscribed machine (load
-#: average above the core count at the start) the guard is relaxed to two minutes.
+#: The suite's own budget for --quick is one minute. On 2 cores it takes some 50 s, 40 s of
+#: them the cold start of its startup case (compiling what a tiny sod run needs; a warm start
+#: is under 1.5 s). On an oversubscribed machine (load average above the core count at the
+#: start) the guard is relaxed to two minutes.
 QUICK_BUDGET_S = 60.0
 LOADED_BUDGET_S = 120.0
 
