@@ -520,7 +520,14 @@ def _speedup_target(tid, text, recs, sizes):
         return _target(tid, text, None, "-", None, note=f"no 1- and 2-thread pair at N >= {fmt_n(sizes[0])}")
     n_worst = min(sp, key=sp.get)
     v = sp[n_worst]
-    return _target(tid, text, v, f"{fmt_ratio(v)} (worst: N = {fmt_n(n_worst)})", v >= SPEEDUP_MIN,
+    # the same ratio of the fastest samples, for a machine whose second core is at times
+    # taken by another tenant (the median decides the status)
+    by = _by_n_threads(recs)
+    fast = [_ns_min(by[n_worst, t]) for t in (1, 2)]
+    shown = f"{fmt_ratio(v)} (worst: N = {fmt_n(n_worst)})"
+    if all(fast):
+        shown += f", min-of-samples {fmt_ratio(fast[0] / fast[1])}"
+    return _target(tid, text, v, shown, v >= SPEEDUP_MIN,
                    complete=all(n in sp for n in sizes), note=_missing(sizes, sp))
 
 

@@ -127,6 +127,18 @@ def test_targets_pass_and_fail(results):
     assert t["seed_sts"][0]["measured"] == pytest.approx(20.0)
 
 
+def test_speedup_target_is_decided_by_the_medians():
+    """A second core taken at times by another tenant slows the median of the 2-thread
+    samples, not the fastest: the speedup of the fastest samples is shown, the median's
+    decides the status."""
+    one = rec("hydro_step", 100_000, 1, 30.0)
+    two = rec("hydro_step", 100_000, 2, 20.0, wall_min_s=0.9 * 30.0 * 1e-9 * 100_000 / 1.9)
+    (t,) = [t for t in report.targets({"schema": 1, "results": [one, two]})
+            if t["id"] == "hydro_speedup"]
+    assert t["measured"] == pytest.approx(1.5) and t["status"] == "FAIL", t
+    assert "min-of-samples 1.90" in t["value"], t["value"]
+
+
 def test_targets_flip_with_the_value(results):
     bad = copy.deepcopy(results)
     for r in bad["results"]:
