@@ -667,8 +667,8 @@ def number_density_h(zt, zs, first, last, h, eta, tol, max_iter, n_out, n_iter, 
     ``h_rate`` (indexed like ``h``), with ``dt > 0``: the guesses are extrapolated from the
     rate of the previous solve, ``h += dt h_rate`` (:func:`_extrapolate_guesses`; within a
     factor 2 of ``h``), and ``h_rate`` takes the change of this solve over ``dt``. From
-    the previous step's h alone, a coarse slab's cross-species solves leave a tenth of their
-    targets for a second iteration; extrapolated, none.
+    the previous step's h alone, the cross-species solves of the seed slab at N = 1e4 left
+    2-15% of their targets for a second iteration; extrapolated, none.
     """
     n_targets = last - first
     n_chunks = (n_targets + _NUMBER_CHUNK - 1) // _NUMBER_CHUNK

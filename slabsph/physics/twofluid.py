@@ -71,8 +71,8 @@ class TwoFluidParams:
                    split_drift=cfg.timestep.ad_integrator == "sts")
 
 
-#: ``h_rate`` of the solves that take no extrapolated guesses (an array all the same, so
-#: that :func:`number_density_h` is compiled once).
+#: ``h_rate`` of the solves that take no extrapolated guesses: an empty array rather than
+#: None, so that :func:`number_density_h` has one compiled signature.
 _NO_RATE = np.empty(0)
 
 
