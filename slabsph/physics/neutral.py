@@ -111,7 +111,10 @@ class NeutralHydro:
         """Energy source of eq. (20): ``du/dt -= Omega`` (eqs. 21, 28-30). Local, so never
         extrapolated at the boundary (the heating Gamma_AD of band particles already is)."""
         cool = self.cooling
-        cool.cooling_into(ps.rho, self.eos.temperature(ps.u), ps.cool, ps.cool_beta)
+        if self.eos.isothermal:
+            cool.cooling_into(ps.rho, self.eos.temperature(ps.u), ps.cool, ps.cool_beta)
+        else:                      # T = u kelvin_per_u, with no temperature array
+            cool.cooling_into(ps.rho, ps.u, ps.cool, ps.cool_beta, self.eos.kelvin_per_u)
         add_energy_sources(ps.cool, cool.gamma_cr, ps.heat_ad, cool.ad_heating, ps.heat_cr,
                            ps.dudt)
 
