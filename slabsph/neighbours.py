@@ -594,7 +594,8 @@ def _update_rates(h, h_rate, t0, t1, inv_dt):
 
 
 #: Targets trimmed off either end of a chunk whose window check fails, before the check is
-#: tried again (the targets next to a free surface, where the spacing grows, walk).
+#: tried again (:func:`window_run`, :func:`pair_ranges`): the targets next to a free
+#: surface, where the spacing grows, take the general path (walks, searches).
 WINDOW_TRIM = 16
 
 
