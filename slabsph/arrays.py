@@ -102,6 +102,10 @@ class WorkBuffers:
     def __init__(self):
         self._buffers: dict[str, np.ndarray] = {}
         self._views: dict[str, np.ndarray] = {}
+        # the tuples :meth:`many` returned, with the generation of the buffers they view (a
+        # buffer that grows makes a new generation: no tuple returns an old buffer)
+        self._tuples: dict[tuple, tuple[int, tuple[np.ndarray, ...]]] = {}
+        self._generation = 0
 
     def get(self, name: str, n: int, dtype=np.float64) -> np.ndarray:
         """The first ``n`` elements of buffer ``name`` (contents undefined)."""
@@ -113,12 +117,20 @@ class WorkBuffers:
         buf = self._buffers.get(name)
         if buf is None or buf.shape[0] < n or buf.dtype != dtype:
             buf = self._buffers[name] = empty(int(1.25 * n) + 16, dtype=dtype)
+            self._generation += 1
         view = self._views[name] = buf[:n]
         return view
 
-    def many(self, names, n: int, dtype=np.float64) -> tuple[np.ndarray, ...]:
-        """:meth:`get` of several buffers of the same length."""
-        return tuple([self.get(name, n, dtype) for name in names])
+    def many(self, names: tuple[str, ...], n: int, dtype=np.float64) -> tuple[np.ndarray, ...]:
+        """:meth:`get` of several buffers of the same length. The tuple of views is kept
+        (a step asks for some 15, and building one costs four times a lookup)."""
+        key = (names, n, dtype)
+        kept = self._tuples.get(key)
+        if kept is not None and kept[0] == self._generation:
+            return kept[1]
+        views = tuple([self.get(name, n, dtype) for name in names])
+        self._tuples[key] = (self._generation, views)
+        return views
 
 
 #: Elements per parallel chunk of :func:`is_sorted` and :func:`largest`.

@@ -4,7 +4,7 @@ parallel chunks)."""
 import numpy as np
 import pytest
 
-from slabsph.arrays import _SCAN_CHUNK, is_sorted, largest
+from slabsph.arrays import _SCAN_CHUNK, WorkBuffers, is_sorted, largest
 
 
 @pytest.mark.parametrize("n", [0, 1, 2, 5000, 2 * _SCAN_CHUNK + 5])
@@ -97,3 +97,20 @@ def test_output_arrays_write_the_real_particles():
     out = np.empty(5)
     add_into(out, np.arange(5.0), np.full(5, 0.5))
     assert np.array_equal(out, np.arange(5.0) + 0.5)
+
+
+def test_work_buffers_never_hand_out_a_replaced_buffer():
+    """The views :meth:`WorkBuffers.many` keeps are those :meth:`WorkBuffers.get` gives, also
+    after a buffer has grown (a kept tuple of the old buffer would be written unseen)."""
+    work = WorkBuffers()
+    a, b = work.many(("a", "b"), 10)
+    assert a.shape == b.shape == (10,) and not np.shares_memory(a, b)
+    assert work.many(("a", "b"), 10)[0] is a, "the same request returns the kept views"
+    work.get("a", 10_000)                          # "a" grows into a new buffer
+    a2, b2 = work.many(("a", "b"), 10)
+    assert np.shares_memory(a2, work.get("a", 10)) and not np.shares_memory(a2, a), \
+        "many() returned a view of the replaced buffer"
+    assert np.shares_memory(b2, b)
+    ints = work.many(("a",), 10, np.int64)[0]      # another dtype: another buffer
+    assert ints.dtype == np.int64 and not np.shares_memory(ints, a2)
+    assert work.many(("a",), 10)[0].dtype == np.float64
