@@ -102,9 +102,10 @@ class WorkBuffers:
     def __init__(self):
         self._buffers: dict[str, np.ndarray] = {}
         self._views: dict[str, np.ndarray] = {}
-        # the tuples :meth:`many` returned, with the generation of the buffers they view (a
-        # buffer that grows makes a new generation: no tuple returns an old buffer)
-        self._tuples: dict[tuple, tuple[int, tuple[np.ndarray, ...]]] = {}
+        # the last tuple :meth:`many` returned for each tuple of names, with its length,
+        # dtype and the generation of the buffers it views (a buffer that grows makes a new
+        # generation: no tuple returns an old buffer)
+        self._tuples: dict[tuple, tuple] = {}
         self._generation = 0
 
     def get(self, name: str, n: int, dtype=np.float64) -> np.ndarray:
@@ -124,12 +125,12 @@ class WorkBuffers:
     def many(self, names: tuple[str, ...], n: int, dtype=np.float64) -> tuple[np.ndarray, ...]:
         """:meth:`get` of several buffers of the same length. The tuple of views is kept
         (a step asks for some 15, and building one costs four times a lookup)."""
-        key = (names, n, dtype)
-        kept = self._tuples.get(key)
-        if kept is not None and kept[0] == self._generation:
-            return kept[1]
+        kept = self._tuples.get(names)
+        if (kept is not None and kept[0] == self._generation and kept[1] == n
+                and kept[2] is dtype):
+            return kept[3]
         views = tuple([self.get(name, n, dtype) for name in names])
-        self._tuples[key] = (self._generation, views)
+        self._tuples[names] = (self._generation, n, dtype, views)
         return views
 
 

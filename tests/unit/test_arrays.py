@@ -114,3 +114,8 @@ def test_work_buffers_never_hand_out_a_replaced_buffer():
     ints = work.many(("a",), 10, np.int64)[0]      # another dtype: another buffer
     assert ints.dtype == np.int64 and not np.shares_memory(ints, a2)
     assert work.many(("a",), 10)[0].dtype == np.float64
+    # one kept tuple per tuple of names, whatever lengths were asked for (a run whose ghost
+    # counts change every step must not accumulate them)
+    for n in range(20, 40):
+        assert work.many(("a", "b"), n)[1].shape == (n,)
+    assert set(work._tuples) == {("a", "b"), ("a",)}, f"kept: {sorted(work._tuples)}"
