@@ -392,8 +392,8 @@ def pair_ranges(zt, ht, zs, hs, lo, hi, right_reach, left_reach, self_sources=Fa
     The four searches return exactly what ``np.searchsorted`` would. Targets are handled
     in chunks of ``_CHUNK`` in parallel (:func:`searched_ranges`). ``self_sources``: the
     targets are the sources (``zt`` is ``zs``); where the pairs of a chunk's targets lie
-    within :data:`SELF_RANGE_WINDOW` places of each (or do once :data:`WINDOW_TRIM` targets
-    at one end are left out, as next to a free surface), it counts them there instead
+    within :data:`SELF_RANGE_WINDOW` places of each (or do once a few targets at one end are
+    left out, :func:`trimmed_runs`, as next to a free surface), it counts them there instead
     (:func:`_self_window_ranges`, the same ranges) and searches for the rest.
     """
     nt = zt.shape[0]
@@ -404,8 +404,7 @@ def pair_ranges(zt, ht, zs, hs, lo, hi, right_reach, left_reach, self_sources=Fa
         t1 = min(t0 + _CHUNK, nt)
         p0 = p1 = t0               # the run of targets with windowed ranges
         if self_sources:
-            trim = min(WINDOW_TRIM, t1 - t0)
-            for a, b in ((t0, t1), (t0 + trim, t1), (t0, t1 - trim)):
+            for a, b in trimmed_runs(t0, t1):
                 if shifted_window_covers(zt, ht, zs, right_reach, left_reach, a, b, 0,
                                          SELF_RANGE_WINDOW):
                     p0, p1 = a, b
@@ -599,6 +598,14 @@ def _update_rates(h, h_rate, t0, t1, inv_dt):
 WINDOW_TRIM = 16
 
 
+@njit(cache=True, inline="always")
+def trimmed_runs(t0, t1):
+    """The runs a window check of the chunk ``[t0, t1)`` tries, in order: the whole chunk,
+    then the chunk less :data:`WINDOW_TRIM` targets at its start, then at its end."""
+    trim = min(WINDOW_TRIM, t1 - t0)
+    return (t0, t1), (t0 + trim, t1), (t0, t1 - trim)
+
+
 @njit(cache=True)
 def window_run(zt, ht, zs, right_reach, left_reach, start, t0, t1, w_min, w_max,
                shifted=False):
@@ -609,8 +616,7 @@ def window_run(zt, ht, zs, right_reach, left_reach, start, t0, t1, w_min, w_max,
     ``shifted``, ``shift`` is that of the run's starts (:func:`start_shift`; the window is
     then checked with contiguous loads, :func:`shifted_window_covers`), else
     :data:`NO_SHIFT`."""
-    trim = min(WINDOW_TRIM, t1 - t0)
-    for lo, hi in ((t0, t1), (t0 + trim, t1), (t0, t1 - trim)):
+    for lo, hi in trimmed_runs(t0, t1):
         shift = start_shift(start, lo, hi) if shifted and hi > lo else NO_SHIFT
         for width in range(w_min, w_max + 1):
             if _window_covers(zt, ht, zs, right_reach, left_reach, start, lo, hi, width, shift):

@@ -46,12 +46,12 @@ class CoolingModel:
         self.cooling_into(rho, T, out, np.empty_like(rho))
         return out
 
-    def cooling_into(self, rho, T, out, beta_out, kelvin_per_T=1.0) -> None:
-        """:meth:`cooling` into ``out``, and the exponent ``beta(rho)`` into ``beta_out``; the
-        temperature is ``kelvin_per_T * T`` (the internal energy ``u`` with the equation of
-        state's K per unit of ``u``, without an array of temperatures)."""
+    def cooling_into(self, rho, T, out, beta_out, t_scale=1.0) -> None:
+        """:meth:`cooling` into ``out``, and the exponent ``beta(rho)`` into ``beta_out``, at
+        the temperatures ``t_scale * T`` (``T`` may be the internal energy ``u`` with the
+        equation of state's kelvin per unit ``u``: no array of temperatures is made)."""
         cooling_kernel(rho, T, self.a0, self.a1, self.a2, self.b0, self.b1, self.b2,
-                       self.rho_ref, self.T_ref / kelvin_per_T, out, beta_out)
+                       self.rho_ref, self.T_ref / t_scale, out, beta_out)
 
     def net_cooling(self, rho, T, heat_ad):
         """``Omega(rho, T)`` including the ambipolar heating if it is switched on."""
