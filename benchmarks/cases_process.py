@@ -48,29 +48,77 @@ def _ev_steps(outdir: Path) -> int | None:
     return max(len(lines) - 1, 0)  # one line at t = 0, then one per step (ev_every = 1)
 
 
+_STARTUP_CONFIG = CONFIGS / "sod.toml"
+
+
+def _startup_cmd(outdir: Path) -> list[str]:
+    return [sys.executable, "-m", "slabsph.cli", "run", str(_STARTUP_CONFIG), "--quiet",
+            "--set", f"particles.n_neutral={SOD_N}", "--set", f"run.t_end={SOD_T_END}",
+            "--set", f"output.times=[{SOD_T_END}]", "--output", str(outdir)]
+
+
+class _ColdStart:
+    """The first cold-cache run of the startup case, started ahead of the other cases (in
+    ``--quick``, where its compile is most of the wall time and the timings only need to
+    exist: it then shares the CPU with them, and says so)."""
+
+    def __init__(self):
+        self.tmp = Path(tempfile.mkdtemp(prefix="slabsph_startup_"))
+        cache = self.tmp / "numba_cache_0"
+        cache.mkdir()
+        self.outdir = self.tmp / "out_cold0"
+        self.t0 = time.perf_counter()
+        self.proc = subprocess.Popen(_startup_cmd(self.outdir), env=_env(NUMBA_CACHE_DIR=cache),
+                                     cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                     text=True)
+
+    def result(self) -> tuple[float, int | None]:
+        try:
+            stdout, stderr = self.proc.communicate(timeout=SUBPROCESS_TIMEOUT)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            self.proc.communicate()
+            raise
+        wall = time.perf_counter() - self.t0
+        _check(subprocess.CompletedProcess(self.proc.args, self.proc.returncode, stdout, stderr),
+               "slabsph run")
+        return wall, _ev_steps(self.outdir)
+
+
+_ahead: list[_ColdStart] = []
+
+
+def start_startup_ahead() -> None:
+    """Start the startup case's first cold run now (:class:`_ColdStart`); :func:`run_startup`
+    collects it."""
+    if _STARTUP_CONFIG.exists() and not _ahead:
+        _ahead.append(_ColdStart())
+
+
 def run_startup(settings: Settings) -> list[dict]:
-    cfg = CONFIGS / "sod.toml"
+    cfg = _STARTUP_CONFIG
     if not cfg.exists():
         return [skipped("startup", f"{cfg} is missing")]
-    tmp = Path(tempfile.mkdtemp(prefix="slabsph_startup_"))
+    ahead = _ahead.pop() if _ahead else None
+    tmp = ahead.tmp if ahead is not None else Path(tempfile.mkdtemp(prefix="slabsph_startup_"))
     n_cold = 1 if settings.quick else 2
     n_warm = 1 if settings.quick else 3
     n_import = 1 if settings.quick else 3
     try:
         def cli(cache: Path, tag: str):
             outdir = tmp / f"out_{tag}"
-            cmd = [sys.executable, "-m", "slabsph.cli", "run", str(cfg), "--quiet",
-                   "--set", f"particles.n_neutral={SOD_N}", "--set", f"run.t_end={SOD_T_END}",
-                   "--set", f"output.times=[{SOD_T_END}]", "--output", str(outdir)]
-            wall, proc = _timed(cmd, _env(NUMBA_CACHE_DIR=cache))
+            wall, proc = _timed(_startup_cmd(outdir), _env(NUMBA_CACHE_DIR=cache))
             _check(proc, "slabsph run")
             return wall, _ev_steps(outdir)
 
         cold, warm, steps = [], [], None
         for k in range(n_cold):
-            cache = tmp / f"numba_cache_{k}"
-            cache.mkdir()
-            wall, steps = cli(cache, f"cold{k}")
+            if k == 0 and ahead is not None:
+                wall, steps = ahead.result()
+            else:
+                cache = tmp / f"numba_cache_{k}"
+                cache.mkdir()
+                wall, steps = cli(cache, f"cold{k}")
             cold.append(wall)
         for k in range(n_warm):  # same cache directory again: everything is cached now
             wall, steps = cli(tmp / "numba_cache_0", f"warm{k}")
@@ -84,6 +132,9 @@ def run_startup(settings: Settings) -> list[dict]:
         cold_s, warm_s, import_s = statistics.median(cold), statistics.median(warm), statistics.median(imports)
         common = {"config": f"configs/sod.toml with n_neutral={SOD_N}, t_end={SOD_T_END}",
                   "run_steps": steps, "import_s": import_s}
+        if ahead is not None:
+            common["note"] = ("the cold run shared the CPU with the other cases (started ahead "
+                              "of them, as --quick does): its time is pessimistic")
         recs = [
             record("startup", SOD_N, 0, cold_s, 1, variant="cold Numba cache", samples_s=cold,
                    compile_s=cold_s - warm_s, **common),

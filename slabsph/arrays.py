@@ -146,15 +146,22 @@ def is_sorted(z) -> bool:
     n_chunks = (n + _SCAN_CHUNK - 1) // _SCAN_CHUNK
     descents = np.empty(max(n_chunks, 1), dtype=np.int64)   # (np.zeros and .sum() would be
     for ch in prange(n_chunks):                              # parallel regions of their own)
-        count = 0
-        for i in range(max(ch * _SCAN_CHUNK, 1), min((ch + 1) * _SCAN_CHUNK, n)):
-            iu = np.uintp(i)       # unsigned indices and a select: the loop vectorises (5x)
-            count += 1 if z[iu] < z[iu - np.uintp(1)] else 0
-        descents[ch] = count
+        descents[ch] = count_descents(z, max(ch * _SCAN_CHUNK, 1), min((ch + 1) * _SCAN_CHUNK, n))
     total = 0
     for ch in range(n_chunks):
         total += descents[ch]
     return total == 0
+
+
+@njit(cache=True, inline="always")
+def count_descents(z, lo, hi) -> int:
+    """How many ``i`` in ``[lo, hi)`` (``lo >= 1``) have ``z[i] < z[i - 1]``: the serial
+    part of :func:`is_sorted`."""
+    count = 0
+    for i in range(lo, hi):
+        iu = np.uintp(i)           # unsigned indices and a select: the loop vectorises (5x)
+        count += 1 if z[iu] < z[iu - np.uintp(1)] else 0
+    return count
 
 
 @njit(cache=True, parallel=True)

@@ -25,7 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit, prange
 
-from .arrays import padded_view
+from .arrays import _SCAN_CHUNK, count_descents, padded_view, range_max
 from .kernels import SUPPORT
 
 
@@ -202,16 +202,64 @@ class GhostLayout:
         return self._extend_one(v, VECTOR)
 
 
-@njit(cache=True, parallel=True)
-def _wrap_periodic(z, zmin, zmax):
-    """Shift positions by whole periods into ``[zmin, zmax)`` (a loop with ``np.mod`` in it
-    measured 30x slower, even where nothing needs wrapping)."""
+@njit(cache=True, inline="always")
+def _wrap_range(z, lo, hi, zmin, zmax):
+    """Shift ``z[lo:hi]`` by whole periods into ``[zmin, zmax)`` (a loop with ``np.mod`` in
+    it measured 30x slower, even where nothing needs wrapping)."""
     length = zmax - zmin
-    for i in prange(z.shape[0]):
+    for i in range(lo, hi):
         x = z[i]
         if x < zmin or x >= zmax:
             x -= length * np.floor((x - zmin) / length)
             z[i] = zmin if x >= zmax else x     # x just below zmin can round up to zmax
+
+
+@njit(cache=True, inline="always")
+def _count_outside(z, lo, hi, zmin, zmax) -> int:
+    """How many of ``z[lo:hi]`` lie outside ``[zmin, zmax)`` (a loop that vectorises, where
+    :func:`_wrap_range`'s conditional store does not)."""
+    count = 0
+    for i in range(lo, hi):
+        x = z[np.uintp(i)]
+        count += 1 if (x < zmin) | (x >= zmax) else 0
+    return count
+
+
+#: The ``supports`` of :func:`_wrap_and_scan` where there are none (no layer to size).
+_NO_SUPPORTS = (np.empty(0),)
+
+
+@njit(cache=True, parallel=True)
+def _wrap_and_scan(z, periodic, zmin, zmax, supports):
+    """:func:`_wrap_range` (if ``periodic``), :func:`slabsph.arrays.is_sorted` of the
+    wrapped ``z`` and :func:`slabsph.arrays.largest` of the tuple of arrays ``supports`` (of
+    any lengths), in one parallel region: chunk ``k`` of ``z`` and the ``k``-th of as many
+    chunks of each support array."""
+    n = z.shape[0]
+    n_chunks = max((n + _SCAN_CHUNK - 1) // _SCAN_CHUNK, 1)
+    descents = np.empty(n_chunks, dtype=np.int64)
+    widest = np.empty(n_chunks)
+    for ch in prange(n_chunks):
+        lo, hi = ch * _SCAN_CHUNK, min((ch + 1) * _SCAN_CHUNK, n)
+        if periodic and _count_outside(z, lo, hi, zmin, zmax) > 0:
+            _wrap_range(z, lo, hi, zmin, zmax)   # (rare: a particle crossed the period)
+        descents[ch] = count_descents(z, max(lo, 1), hi)
+        best = -np.inf
+        for k in range(len(supports)):
+            a = supports[k]
+            size = (a.shape[0] + n_chunks - 1) // n_chunks
+            top = range_max(a, ch * size, min((ch + 1) * size, a.shape[0]))
+            best = top if top != top else max(best, top)     # (a NaN is kept)
+            if best != best:
+                break
+        widest[ch] = best
+    total = 0
+    for ch in range(1, n_chunks):   # the first pair of each chunk, across its lower edge
+        i = ch * _SCAN_CHUNK
+        total += 1 if z[i] < z[i - 1] else 0
+    for ch in range(n_chunks):
+        total += descents[ch]
+    return total == 0, range_max(widest, 0, n_chunks)
 
 
 @dataclass(frozen=True)
@@ -238,10 +286,14 @@ class Boundary:
     def length(self) -> float:
         return self.zmax - self.zmin
 
-    def wrap(self, z: np.ndarray) -> None:
-        """Bring periodic positions back into ``[zmin, zmax)`` in place."""
-        if self.kind == "periodic":
-            _wrap_periodic(z, self.zmin, self.zmax)
+    def wrap_and_scan(self, z: np.ndarray, supports: tuple) -> tuple[bool, float]:
+        """Bring periodic positions ``z`` back into ``[zmin, zmax)`` in place, and return
+        whether they are sorted and the largest element of the arrays ``supports`` (NaN if
+        any is NaN, ``-inf`` if there are none): the scans before a density solve, in one
+        pass over memory and one parallel region (:func:`_wrap_and_scan`)."""
+        in_order, widest = _wrap_and_scan(z, self.kind == "periodic", self.zmin, self.zmax,
+                                          tuple(supports) or _NO_SUPPORTS)
+        return bool(in_order), float(widest)
 
     def ghosts(self, z_sorted: np.ndarray, width: float) -> GhostLayout:
         """Ghost layout for real particles sorted by ``z`` and a layer ``width``."""
@@ -252,8 +304,9 @@ class Boundary:
             raise ValueError(
                 f"ghost layer of width {width:.4g} exceeds the domain length {self.length:.4g}: "
                 "too few particles for the smoothing length")
-        n_lo = int(np.searchsorted(z_sorted, self.zmin + width, side="left"))
-        n_hi = n - int(np.searchsorted(z_sorted, self.zmax - width, side="right"))
+        # (the method, not np.searchsorted: a microsecond less of wrapper per call)
+        n_lo = int(z_sorted.searchsorted(self.zmin + width, side="left"))
+        n_hi = n - int(z_sorted.searchsorted(self.zmax - width, side="right"))
         if self.kind == "periodic":
             n_left, n_right = n_hi, n_lo
         elif self.kind == "reflect":

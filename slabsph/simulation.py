@@ -10,6 +10,7 @@ This is the path both the CLI and the Python API take::
 
 from __future__ import annotations
 
+import math
 import os
 import time
 import warnings
@@ -209,7 +210,7 @@ class Simulation:
     def step(self, dt: float | None = None) -> float:
         """Advance one step (``dt`` defaults to the time-step criteria); returns the dt taken."""
         dt = self.clock.dt if dt is None else dt
-        if not np.isfinite(dt) or dt <= 0.0:
+        if not math.isfinite(dt) or dt <= 0.0:
             raise SimulationError(f"invalid time step {dt!r} at t = {self.clock.t}")
         # the powers at the end of the previous step are those at the start of this one
         p_before = self._powers if self._powers is not None else self._source_powers()

@@ -73,9 +73,12 @@ class ParticleSet:
             a = getattr(self, name)
             a[:] = a[order]
 
-    def sort_by_position(self) -> None:
-        """Sort by z; nearly sorted input costs O(N) with the stable (Timsort) sort."""
-        if not arrays.is_sorted(self.z):
+    def sort_by_position(self, in_order: bool | None = None) -> None:
+        """Sort by z; nearly sorted input costs O(N) with the stable (Timsort) sort.
+        ``in_order``: whether z is known to be sorted already (None: check)."""
+        if in_order is None:
+            in_order = arrays.is_sorted(self.z)
+        if not in_order:
             self.permute(np.argsort(self.z, kind="stable"))
 
     def copy(self) -> "ParticleSet":

@@ -82,6 +82,7 @@ class NeutralHydro:
         self._extended_zvm = None
         self._extended_pressure = None
         self._zero_B = None                # the B array last zeroed (nothing else writes it)
+        self._zero_grav = None             # the same for the gravity, with G = 0
         self._work = arrays.WorkBuffers()
 
     def evaluate(self, ps, coupling=None) -> None:
@@ -90,7 +91,6 @@ class NeutralHydro:
         ``coupling(ps, layout)``, if given, runs after the densities and returns an extra
         acceleration (the ion-neutral drag) added before the boundary extrapolation.
         """
-        self.boundary.wrap(ps.z)
         self.density(ps, with_h_x=coupling is not None)
         extra = coupling(ps, self.layout) if coupling is not None else None
         self.forces(ps)
@@ -102,8 +102,9 @@ class NeutralHydro:
             gravity.slab_gravity(ps.z, ps.m, self.G, self.boundary.periodic, self.boundary.length,
                                  ps.grav)
             arrays.increase(ps.acc, ps.grav)
-        else:
-            ps.grav[:] = 0.0
+        elif ps.grav is not self._zero_grav:
+            ps.grav[:] = 0.0               # no gravity: zeroed once per array, not every step
+            self._zero_grav = ps.grav
         if self.cooling is not None:
             self.add_cooling(ps)
 
@@ -123,10 +124,12 @@ class NeutralHydro:
         """Summation density and h of every particle, plus grad-h factor and div v. The
         ghost layer covers the supports of ``h`` and, ``with_h_x`` (the ions' sums use this
         layout), of ``h_x``."""
-        ps.sort_by_position()
         # (no layer, so no widest support, at free ends: the loop ends after one solve)
-        width = (1.25 * SUPPORT * arrays.largest((ps.h, ps.h_x) if with_h_x else (ps.h,))
-                 if self.boundary.has_ghosts else np.inf)
+        ghosts = self.boundary.has_ghosts
+        supports = ((ps.h, ps.h_x) if with_h_x else (ps.h,)) if ghosts else ()
+        in_order, widest = self.boundary.wrap_and_scan(ps.z, supports)
+        ps.sort_by_position(in_order)
+        width = 1.25 * SUPPORT * widest if ghosts else np.inf
         prm = self.params
         for _attempt in range(8):
             if self.boundary.has_ghosts and width >= self.boundary.length:

@@ -147,8 +147,9 @@ class TwoFluid:
         prm = self.params
         bnd = self.boundary
         work = self._work
-        bnd.wrap(ions.z)
-        ions.sort_by_position()
+        in_order, widest = bnd.wrap_and_scan(
+            ions.z, (ions.h, ions.h_x, neutrals.h_x) if bnd.has_ghosts else ())
+        ions.sort_by_position(in_order)
         ni = ions.n
 
         # -- ghosts of both species ------------------------------------------------------
@@ -156,8 +157,7 @@ class TwoFluid:
         n_ext_n = lay_n.n_ext
         (zn,) = lay_n.extended((neutrals.z,), (POSITION,), (work.get("zn", n_ext_n),))
         if bnd.has_ghosts:
-            lay_i = bnd.ghosts(ions.z, 1.25 * SUPPORT * arrays.largest((ions.h, ions.h_x,
-                                                                        neutrals.h_x)))
+            lay_i = bnd.ghosts(ions.z, 1.25 * SUPPORT * widest)
         else:
             lay_i = bnd.ghosts(ions.z, 0.0)
         n_ext_i = lay_i.n_ext
