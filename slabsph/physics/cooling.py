@@ -17,6 +17,8 @@ from numba import njit, prange
 from .. import vecmath
 
 _LN10 = np.log(10.0)
+#: The source arrays :func:`cooling_kernel` is given without sources (never touched).
+_NO_ARRAY = np.empty(0)
 
 
 @dataclass(frozen=True)
@@ -46,12 +48,20 @@ class CoolingModel:
         self.cooling_into(rho, T, out, np.empty_like(rho))
         return out
 
-    def cooling_into(self, rho, T, out, beta_out, t_scale=1.0) -> None:
+    def cooling_into(self, rho, T, out, beta_out, t_scale=1.0, sources=None) -> None:
         """:meth:`cooling` into ``out``, and the exponent ``beta(rho)`` into ``beta_out``, at
         the temperatures ``t_scale * T`` (``T`` may be the internal energy ``u`` with the
-        equation of state's kelvin per unit ``u``: no array of temperatures is made)."""
+        equation of state's kelvin per unit ``u``: no array of temperatures is made).
+
+        ``sources = (heat_ad, heat_cr, dudt)``: in the same pass, the energy equation's
+        source, ``du/dt += Gamma_CR - Lambda [+ Gamma_AD]`` (eq. 20 with eq. 21's
+        ``-Omega``; ``Gamma_AD`` with ``ad_heating``), and ``heat_cr`` takes the constant
+        ``Gamma_CR``."""
+        with_sources = sources is not None
+        heat_ad, heat_cr, dudt = sources if with_sources else (_NO_ARRAY,) * 3
         cooling_kernel(rho, T, self.a0, self.a1, self.a2, self.b0, self.b1, self.b2,
-                       self.rho_ref, self.T_ref / t_scale, out, beta_out)
+                       self.rho_ref, self.T_ref / t_scale, out, beta_out, with_sources,
+                       self.gamma_cr, self.ad_heating, heat_ad, heat_cr, dudt)
 
     def net_cooling(self, rho, T, heat_ad):
         """``Omega(rho, T)`` including the ambipolar heating if it is switched on."""
@@ -68,25 +78,35 @@ class CoolingModel:
                 + np.log(T / self.T_ref) * (self.b1 + 2.0 * self.b2 * x)) / (_LN10 * rho)
 
 
-@njit(cache=True, parallel=True, fastmath=vecmath.CALLER_FASTMATH)
-def cooling_kernel(rho, T, a0, a1, a2, b0, b1, b2, rho_ref, T_ref, out, beta_out):
-    """``Lambda(rho) (T / T_ref)^beta(rho)`` of every particle (eqs. 21, 29, 30), and ``beta``."""
+@njit(cache=True, inline="always", fastmath=vecmath.CALLER_FASTMATH)
+def _cooling_at(i, rho, T, a0, a1, a2, b0, b1, b2, rho_ref, T_ref, out, beta_out):
+    """Particle ``i`` of :func:`cooling_kernel`; returns ``Lambda (T / T_ref)^beta``."""
     # as one exponential: ln Lambda + beta ln(T / T_ref), three transcendentals instead of
     # five, and those of vecmath, which vectorise (17 -> 5 ns per particle)
-    for i in prange(rho.shape[0]):
-        x = vecmath.log10(rho[i] / rho_ref)
-        beta = b0 + b1 * x + b2 * x * x
-        beta_out[i] = beta
-        ln_cooling = _LN10 * (a0 + a1 * x + a2 * x * x) + beta * vecmath.log(T[i] / T_ref)
-        out[i] = vecmath.exp(ln_cooling)
+    x = vecmath.log10(rho[i] / rho_ref)
+    beta = b0 + b1 * x + b2 * x * x
+    beta_out[i] = beta
+    ln_cooling = _LN10 * (a0 + a1 * x + a2 * x * x) + beta * vecmath.log(T[i] / T_ref)
+    cool = vecmath.exp(ln_cooling)
+    out[i] = cool
+    return cool
 
 
-@njit(cache=True, parallel=True)
-def add_energy_sources(cool, gamma_cr, heat_ad, ad_heating, heat_cr, dudt):
-    """The energy equation's source, ``du/dt += Gamma_CR - Lambda [+ Gamma_AD]`` (eq. 20
-    with eq. 21's ``-Omega``); ``heat_cr`` takes the constant ``Gamma_CR``."""
-    for k in prange(dudt.shape[0]):
-        heat_cr[k] = gamma_cr
-        dudt[k] += gamma_cr - cool[k]
-        if ad_heating:
-            dudt[k] += heat_ad[k]
+@njit(cache=True, parallel=True, fastmath=vecmath.CALLER_FASTMATH)
+def cooling_kernel(rho, T, a0, a1, a2, b0, b1, b2, rho_ref, T_ref, out, beta_out, with_sources,
+                   gamma_cr, ad_heating, heat_ad, heat_cr, dudt):
+    """``Lambda(rho) (T / T_ref)^beta(rho)`` of every particle (eqs. 21, 29, 30), and ``beta``;
+    ``with_sources``, also ``heat_cr = Gamma_CR`` and ``dudt += Gamma_CR - Lambda [+ heat_ad]``
+    (eq. 20; see :meth:`CoolingModel.cooling_into`). One loop per case: a store under a
+    condition in the loop would still enter LLVM's run-time overlap checks."""
+    if with_sources:
+        for i in prange(rho.shape[0]):
+            cool = _cooling_at(i, rho, T, a0, a1, a2, b0, b1, b2, rho_ref, T_ref, out, beta_out)
+            heat_cr[i] = gamma_cr
+            du = dudt[i] + (gamma_cr - cool)
+            if ad_heating:
+                du += heat_ad[i]
+            dudt[i] = du
+    else:
+        for i in prange(rho.shape[0]):
+            _cooling_at(i, rho, T, a0, a1, a2, b0, b1, b2, rho_ref, T_ref, out, beta_out)

@@ -23,8 +23,9 @@ _SCAN_CHUNK = 16384
 
 
 @njit(cache=True, parallel=True)
-def slab_gravity(z, m, G, periodic, length, g):
-    """Fill ``g`` with the slab acceleration of particles sorted by ``z``.
+def slab_gravity(z, m, G, periodic, length, g, acc=None):
+    """Fill ``g`` with the slab acceleration of particles sorted by ``z`` (and add it to
+    ``acc`` if given, in the same pass).
 
     The mass below each particle is a parallel prefix sum: each chunk sums its own masses,
     a serial pass over the chunks gives the mass below each chunk, and a second parallel
@@ -47,15 +48,17 @@ def slab_gravity(z, m, G, periodic, length, g):
     weighted = np.empty(max(n_chunks, 1))
     for ch in prange(n_chunks):
         below = below_chunk[ch]
-        acc = 0.0
+        work = 0.0                 # sum of m g over the chunk (periodic)
         for i in range(ch * _SCAN_CHUNK, min((ch + 1) * _SCAN_CHUNK, n)):
             gi = c * (2.0 * below + m[i] - total)
             below += m[i]
             if periodic:
                 gi += slope * z[i]
-                acc += m[i] * gi
+                work += m[i] * gi
+            elif acc is not None:
+                acc[i] += gi
             g[i] = gi
-        weighted[ch] = acc
+        weighted[ch] = work
     if periodic:
         mean = 0.0
         for ch in range(n_chunks):
@@ -64,6 +67,8 @@ def slab_gravity(z, m, G, periodic, length, g):
         for ch in prange(n_chunks):
             for i in range(ch * _SCAN_CHUNK, min((ch + 1) * _SCAN_CHUNK, n)):
                 g[i] -= mean
+                if acc is not None:
+                    acc[i] += g[i]
 
 
 @njit(cache=True)

@@ -30,7 +30,6 @@ from ..errors import SmoothingLengthError
 from ..kernels import SUPPORT
 from ..neighbours import support_reach, supports_in_order
 from . import gravity, hydro
-from .cooling import add_energy_sources
 
 #: A stand-in for an array argument a kernel is told not to touch.
 _NO_ARRAY = np.empty(0)
@@ -100,8 +99,7 @@ class NeutralHydro:
             self.extrapolate_boundary_rates(ps)
         if self.G > 0.0:
             gravity.slab_gravity(ps.z, ps.m, self.G, self.boundary.periodic, self.boundary.length,
-                                 ps.grav)
-            arrays.increase(ps.acc, ps.grav)
+                                 ps.grav, ps.acc)
         elif ps.grav is not self._zero_grav:
             ps.grav[:] = 0.0               # no gravity: zeroed once per array, not every step
             self._zero_grav = ps.grav
@@ -112,12 +110,13 @@ class NeutralHydro:
         """Energy source of eq. (20): ``du/dt -= Omega`` (eqs. 21, 28-30). Local, so never
         extrapolated at the boundary (the heating Gamma_AD of band particles already is)."""
         cool = self.cooling
+        sources = (ps.heat_ad, ps.heat_cr, ps.dudt)
         if self.eos.isothermal:
-            cool.cooling_into(ps.rho, self.eos.temperature(ps.u), ps.cool, ps.cool_beta)
+            cool.cooling_into(ps.rho, self.eos.temperature(ps.u), ps.cool, ps.cool_beta,
+                              sources=sources)
         else:                      # T = u kelvin_per_u, with no temperature array
-            cool.cooling_into(ps.rho, ps.u, ps.cool, ps.cool_beta, self.eos.kelvin_per_u)
-        add_energy_sources(ps.cool, cool.gamma_cr, ps.heat_ad, cool.ad_heating, ps.heat_cr,
-                           ps.dudt)
+            cool.cooling_into(ps.rho, ps.u, ps.cool, ps.cool_beta, self.eos.kelvin_per_u,
+                              sources=sources)
 
     # -- density -------------------------------------------------------------------
     def density(self, ps, with_h_x: bool = True) -> None:

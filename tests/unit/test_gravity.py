@@ -92,3 +92,21 @@ def test_parallel_prefix_sum_across_chunks(periodic):
         ref -= np.sum(m * ref) / m.sum()
     err = np.max(np.abs(g - ref)) / np.max(np.abs(ref))
     assert err < DIRECT_TOL, f"chunked slab gravity differs from the serial sum by {err:.2e}"
+
+
+@pytest.mark.parametrize("periodic", [False, True])
+def test_adds_the_field_to_an_acceleration_in_the_same_pass(periodic):
+    """``slab_gravity(..., acc)`` gives the same field and adds it to ``acc`` (several
+    parallel chunks: the periodic mean is subtracted before the field is added)."""
+    rng = np.random.default_rng(7)
+    n, length = 40_000, 50.0
+    z = np.sort(rng.uniform(0.0, length, n))
+    m = rng.uniform(0.5, 2.0, n)
+    alone, with_acc = np.empty(n), np.empty(n)
+    slab_gravity(z, m, 1.0, periodic, length, alone)
+    acc0 = rng.normal(size=n)
+    acc = acc0.copy()
+    slab_gravity(z, m, 1.0, periodic, length, with_acc, acc)
+    assert np.array_equal(with_acc, alone), "the field must not depend on the acc argument"
+    err = np.max(np.abs(acc - (acc0 + alone)))
+    assert err == 0.0, f"acc must gain exactly the field: largest difference {err:.2e}"
