@@ -219,6 +219,19 @@ def _chunk_reaches(z, h, lo, hi, right_reach, left_reach):
         carry = _lower_suffix(left_reach, b0, min(b0 + _SCAN_BLOCK, hi), carry)
 
 
+@njit(cache=True, inline="always")
+def _carries_change(right_reach, left_reach, from_left, from_right, n):
+    """Whether the extrema carried into some chunk of :func:`support_reach` change any of its
+    reaches (:func:`_raise_prefix`, :func:`_lower_suffix`: only if they pass the reach at
+    the chunk's near end)."""
+    for ch in range(from_left.shape[0]):
+        lo = ch * _SCAN_CHUNK
+        hi = min(lo + _SCAN_CHUNK, n)
+        if right_reach[lo] < from_left[ch] or left_reach[hi - 1] > from_right[ch]:
+            return True
+    return False
+
+
 @njit(cache=True, parallel=True)
 def support_reach(z, h, right_reach, left_reach):
     """Running maximum of ``z_j + 2 h_j`` from the left and minimum of ``z_j - 2 h_j`` from
@@ -229,8 +242,8 @@ def support_reach(z, h, right_reach, left_reach):
     supports' ends are in order, as wherever ``|dh/dz| < 1/2``, the scan is the ends
     themselves, found by one vectorised pass), a short serial pass carries the extrema of
     the chunks before (after) each chunk, and a second parallel pass applies them where they
-    change anything (maxima and minima are exact, so the result is that of one serial
-    scan)."""
+    change anything, if they change anything anywhere (maxima and minima are exact, so the
+    result is that of one serial scan)."""
     n = z.shape[0]
     n_chunks = (n + _SCAN_CHUNK - 1) // _SCAN_CHUNK
     for ch in prange(n_chunks):
@@ -246,6 +259,8 @@ def support_reach(z, h, right_reach, left_reach):
     for ch in range(n_chunks - 1, -1, -1):
         from_right[ch] = run
         run = min(run, left_reach[ch * _SCAN_CHUNK])
+    if not _carries_change(right_reach, left_reach, from_left, from_right, n):
+        return                     # (as where the supports' ends are in order: no second region)
     for ch in prange(n_chunks):
         # Within a chunk both reaches are non-decreasing, so the carried extrema replace a
         # prefix of right_reach and a suffix of left_reach: those of the particles that

@@ -97,14 +97,15 @@ def test_number_density_h_keeps_the_neighbour_number():
     assert err < 1e-5, f"number density off by {err:.2e}"
 
 
-@pytest.mark.parametrize("profile", ["random", "smooth", "edges"])
+@pytest.mark.parametrize("profile", ["random", "smooth", "edges", "regular"])
 @pytest.mark.parametrize("n", [1, 7, _SCAN_CHUNK, 2 * _SCAN_CHUNK + 5])
 def test_support_reach_is_the_running_extremum(n, profile):
     """The parallel chunked scan against NumPy's running maximum and minimum, exactly:
     random smoothing lengths with a few wide supports, so that the extrema cross chunk ends
     (the scanned blocks), a smooth profile with one wide support (the blocks whose supports'
-    ends are in order, but for one), and wide supports at both ends, as at a free slab's
-    edges (the extrema carried across blocks and chunks)."""
+    ends are in order, but for one), wide supports at both ends, as at a free slab's
+    edges (the extrema carried across blocks and chunks), and the smooth profile alone,
+    where no chunk's reaches change with the carried extrema (no second pass)."""
     rng = np.random.default_rng(n)
     if profile == "random":
         z = np.sort(rng.uniform(0.0, 1.0, n))
@@ -113,7 +114,8 @@ def test_support_reach_is_the_running_extremum(n, profile):
     else:
         z = np.linspace(0.0, 1.0, n) + 0.01 / max(n, 1) * rng.uniform(-1.0, 1.0, n)
         h = 1.2 / max(n, 1) * (1.0 + 0.3 * np.sin(6.0 * z))
-        h[n // 2] *= 20.0
+        if profile != "regular":
+            h[n // 2] *= 20.0
     if profile == "edges":
         z = np.linspace(0.0, 1.0, n)
         h = np.full(n, 1.2 / max(n, 1))
