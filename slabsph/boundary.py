@@ -130,15 +130,17 @@ class GhostLayout:
         """No ghosts: the extended list is the real particles themselves."""
         return self.n_left == 0 and self.n_right == 0
 
-    def fill(self, reals, parity, outs) -> None:
-        """Extend several fields at once into preallocated arrays (``outs[f][:n_ext]``)."""
+    def fill(self, reals, parity, outs, also=()) -> None:
+        """Extend several fields at once into preallocated arrays (``outs[f][:n_ext]``);
+        the ghost slots of the scalar extended arrays ``also`` (real slots already filled)
+        in the same pass."""
         if self.is_identity:            # plain copies; a Numba call costs ~10 us to dispatch
             for real, out in zip(reals, outs):
                 out[:self.n] = real
             return
         outs = tuple(outs)
         copy_real_slots(tuple(reals), self.n_left, outs)
-        self.fill_ghosts(outs, parity)
+        self.fill_ghosts(outs + tuple(also), tuple(parity) + (SCALAR,) * len(also))
 
     def fill_ghosts(self, exts, parity) -> None:
         """Fill the ghost slots of extended arrays whose real slots ``[first, last)`` already
@@ -147,23 +149,26 @@ class GhostLayout:
             fill_ghost_slots(tuple(exts), tuple(parity), self.n_left, self.n,
                              self.n_right, self.mirror, self.zmin, self.zmax)
 
-    def extended(self, reals, parity, outs) -> tuple[np.ndarray, ...]:
+    def extended(self, reals, parity, outs, also=()) -> tuple[np.ndarray, ...]:
         """The extended fields, to be read only: the real arrays themselves when there are
         no ghosts; where each real array's buffer has room for the ghosts on either side
         (:func:`slabsph.arrays.padded_view`, particle arrays do), views of those buffers with
         only their ghost slots filled (no copy of the real slots: some 14 passes over memory
-        per hydro step of a periodic box); else ``outs`` filled by :meth:`fill`.
+        per hydro step of a periodic box); else ``outs`` filled by :meth:`fill`. ``also``:
+        scalar extended arrays whose real slots are filled already (by a kernel): their
+        ghost slots are filled in the same call (:meth:`fill_ghosts`).
 
         A view's real slots are the real arrays: they change with them, while its ghost
         slots keep the values of this call until the next."""
         if self.is_identity:
             return tuple(reals)
         views = tuple([padded_view(real, self.n_left, self.n_right) for real in reals])
-        if all(view is not None for view in views):
-            self.fill_ghosts(views, parity)
-            return views
-        self.fill(reals, parity, outs)
-        return tuple(outs)
+        for view in views:
+            if view is None:
+                self.fill(reals, parity, outs, also)
+                return tuple(outs)
+        self.fill_ghosts(views + tuple(also), tuple(parity) + (SCALAR,) * len(also))
+        return views
 
     def output(self, real, scratch) -> np.ndarray:
         """An extended array for a kernel to write the real particles' values into (slots

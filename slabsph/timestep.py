@@ -8,6 +8,8 @@ shocks stable. Pure functions of the particle arrays.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numba import njit, prange
 
@@ -96,7 +98,7 @@ def _neutral_limits(paper, h, v, c, acc, alpha, beta_over_alpha, mu_max, B, rho,
 def neutral_step_size(courant: float, limits) -> float:
     """``C min(min h / signal, sqrt(min h / |a|))`` from the two minima ``limits``."""
     cour, accel = limits
-    return courant * min(float(cour), float(np.sqrt(accel)))
+    return courant * min(float(cour), math.sqrt(accel))
 
 
 def neutral_timestep(criteria: str, courant: float, h, v, c, acc, alpha, beta_over_alpha,

@@ -189,9 +189,10 @@ class NeutralHydro:
         z, v, m = self._extended_zvm
         p_force, p_gas, hinv = self._extended_pressure
         distinct = (p_force, hinv) if p_gas is p_force else (p_force, p_gas, hinv)
-        lay.fill_ghosts(distinct, (SCALAR,) * len(distinct))
+        # (the pressure terms' ghost slots in the same call)
         h, rho, c, alpha = lay.extended((ps.h, ps.rho, ps.c, ps.alpha), (SCALAR,) * 4,
-                                        self._work.many(("h_ext", "rho_ext", "c_ext", "alpha_ext"), n_ext))
+                                        self._work.many(("h_ext", "rho_ext", "c_ext", "alpha_ext"), n_ext),
+                                        also=distinct)
         ext = (h, hinv, rho, c, alpha, p_force, p_gas)
         right_reach, left_reach = self._work.many(("right_reach", "left_reach"), n_ext)
         own_reach = supports_in_order(z, h)
