@@ -33,6 +33,23 @@ def _timed(cmd, env, cwd=REPO) -> tuple[float, subprocess.CompletedProcess]:
     return time.perf_counter() - t0, proc
 
 
+def _start(cmd, env) -> subprocess.Popen:
+    return subprocess.Popen(cmd, env=env, cwd=REPO, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+
+
+def _wait(proc: subprocess.Popen) -> subprocess.CompletedProcess:
+    """The finished ``proc`` (started by :func:`_start`); killed, and TimeoutExpired
+    raised, if it runs past :data:`SUBPROCESS_TIMEOUT`."""
+    try:
+        stdout, stderr = proc.communicate(timeout=SUBPROCESS_TIMEOUT)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.communicate()
+        raise
+    return subprocess.CompletedProcess(proc.args, proc.returncode, stdout, stderr)
+
+
 def _check(proc, what):
     if proc.returncode != 0:
         tail = (proc.stderr or proc.stdout or "").strip().splitlines()[-6:]
@@ -68,20 +85,12 @@ class _ColdStart:
         cache.mkdir()
         self.outdir = self.tmp / "out_cold0"
         self.t0 = time.perf_counter()
-        self.proc = subprocess.Popen(_startup_cmd(self.outdir), env=_env(NUMBA_CACHE_DIR=cache),
-                                     cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                                     text=True)
+        self.proc = _start(_startup_cmd(self.outdir), _env(NUMBA_CACHE_DIR=cache))
 
     def result(self) -> tuple[float, int | None]:
-        try:
-            stdout, stderr = self.proc.communicate(timeout=SUBPROCESS_TIMEOUT)
-        except subprocess.TimeoutExpired:
-            self.proc.kill()
-            self.proc.communicate()
-            raise
+        done = _wait(self.proc)
         wall = time.perf_counter() - self.t0
-        _check(subprocess.CompletedProcess(self.proc.args, self.proc.returncode, stdout, stderr),
-               "slabsph run")
+        _check(done, "slabsph run")
         return wall, _ev_steps(self.outdir)
 
 
@@ -171,22 +180,18 @@ def _run_probes(jobs: dict) -> dict:
     each other); returns ``{key: (result dict, wall seconds)}`` or an exception per key."""
     procs = {}
     for key, cmd in jobs.items():
-        procs[key] = (time.perf_counter(), subprocess.Popen(cmd, cwd=REPO, env=_env(), text=True,
-                                                             stdout=subprocess.PIPE, stderr=subprocess.PIPE))
+        procs[key] = (time.perf_counter(), _start(cmd, _env()))
     out = {}
     for key, (t0, proc) in procs.items():
         try:
-            stdout, stderr = proc.communicate(timeout=SUBPROCESS_TIMEOUT)
+            done = _wait(proc)
         except subprocess.TimeoutExpired as exc:
-            proc.kill()
-            proc.communicate()
             out[key] = exc
             continue
         wall = time.perf_counter() - t0
-        done = subprocess.CompletedProcess(proc.args, proc.returncode, stdout, stderr)
         try:
             _check(done, f"memprobe {' '.join(jobs[key][3:])}")
-            line = [ln for ln in stdout.splitlines() if ln.startswith("{")][-1]
+            line = [ln for ln in done.stdout.splitlines() if ln.startswith("{")][-1]
             out[key] = (json.loads(line), wall)
         except Exception as exc:  # noqa: BLE001
             out[key] = exc
