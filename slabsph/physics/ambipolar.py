@@ -16,6 +16,7 @@ from ..kernels import FASTMATH, NORM_1D, SUPPORT, m4_dshape_masked, m4_shape, m4
 from ..neighbours import (NO_SHIFT, search_from, searched_ranges, start_shift, support_reach,
                           window_run)
 from .hydro import SWEEP_CHUNK, monaghan_pi_slope
+from .ionisation import ion_density_at
 
 
 @njit(cache=True, inline="always", fastmath=FASTMATH)
@@ -535,13 +536,17 @@ def volumes_and_inverse_h(m, rho, h, vol_out, hinv_out):
 
 
 @njit(cache=True, parallel=True)
-def ion_masses_and_field(h, eta, rho_i, phi, field_from_flux, m, B):
-    """Eq. (5) in closed form, ``m_a = rho_i,a V_a`` with the number-density volume
-    ``V_a = h_a / eta``, and the field the ion's flux gives, ``B_a = phi_a / V_a``; without
-    ``field_from_flux`` (eq. 14 integrates B) the flux follows the field, ``phi_a = B_a V_a``."""
+def ion_masses_and_field(h, eta, rho_n, law, phi, field_from_flux, rho_i, m, B):
+    """The ion density of the ionisation law ``law`` (eq. 4; :attr:`IonisationLaw.params`)
+    at the neutral density ``rho_n`` into ``rho_i``; eq. (5) in closed form,
+    ``m_a = rho_i,a V_a`` with the number-density volume ``V_a = h_a / eta``; and the field
+    the ion's flux gives, ``B_a = phi_a / V_a``; without ``field_from_flux`` (eq. 14
+    integrates B) the flux follows the field, ``phi_a = B_a V_a``."""
     for a in prange(h.shape[0]):
         vol = h[a] / eta
-        m[a] = rho_i[a] * vol
+        r = ion_density_at(rho_n[a], law)
+        rho_i[a] = r
+        m[a] = r * vol
         if field_from_flux:
             B[a] = phi[a] / vol
         else:
@@ -566,10 +571,14 @@ def implicit_viscous_drift(mag, visc, diag, drag, v_d):
 
 
 @njit(cache=True, parallel=True)
-def drag_and_heating(gamma_ad, rho_i, v_d, a_drag, heat_ad):
-    """The neutrals' drag acceleration ``gamma_AD rho_i v_d`` (eq. 11) and ambipolar heating
-    ``gamma_AD rho_i v_d^2`` (eq. 28)."""
+def drag_and_heating(gamma_ad, rho, law, v_d, rho_i, a_drag, heat_ad):
+    """The neutrals' ion density of the ionisation law ``law`` (eq. 4;
+    :attr:`IonisationLaw.params`) at their density ``rho`` into ``rho_i``, their drag
+    acceleration ``gamma_AD rho_i v_d`` (eq. 11) and ambipolar heating ``gamma_AD rho_i v_d^2``
+    (eq. 28)."""
     for k in prange(v_d.shape[0]):
-        g = gamma_ad * rho_i[k]
+        r = ion_density_at(rho[k], law)
+        rho_i[k] = r
+        g = gamma_ad * r
         a_drag[k] = g * v_d[k]
         heat_ad[k] = g * (v_d[k] * v_d[k])

@@ -35,21 +35,34 @@ class IonisationLaw:
         self.density_into(rho, out)
         return out
 
+    @property
+    def params(self) -> tuple:
+        """The law as the argument of :func:`ion_density_at` (for kernels that apply it in
+        a pass of their own)."""
+        return (self.code, self.epsilon, self.epsilon_prime, self.C, self.nu)
+
     def density_into(self, rho, out) -> None:
         """:meth:`__call__` into the preallocated ``out`` (contiguous float64 arrays)."""
-        ion_density(rho, self.code, self.epsilon, self.epsilon_prime, self.C, self.nu, out)
+        ion_density(rho, self.params, out)
+
+
+@njit(cache=True, inline="always")
+def ion_density_at(rho, law):
+    """The equilibrium ion density at neutral density ``rho`` of the law ``law =
+    (code, eps, eps', C, nu)`` (:attr:`IonisationLaw.params`): eq. (4) as
+    ``eps sqrt(rho) (1 + eps' / (rho^2 sqrt(rho)))`` (one square root, no power), or a
+    test law."""
+    code, eps, eps_prime, C, nu = law
+    if code == 0:
+        sq = np.sqrt(rho)
+        return eps * sq * (1.0 + eps_prime / (rho * rho * sq))
+    if code == 1:
+        return C
+    return C * rho ** nu
 
 
 @njit(cache=True, parallel=True)
-def ion_density(rho, law, eps, eps_prime, C, nu, out):
-    """Fill ``out`` with the equilibrium ion density of eq. (4) or a test law
-    (eq. 4 as ``eps sqrt(rho) (1 + eps' / (rho^2 sqrt(rho)))``, one square root, no power)."""
+def ion_density(rho, law, out):
+    """Fill ``out`` with :func:`ion_density_at` of every ``rho``."""
     for i in prange(rho.shape[0]):
-        if law == 0:
-            r = rho[i]
-            sq = np.sqrt(r)
-            out[i] = eps * sq * (1.0 + eps_prime / (r * r * sq))
-        elif law == 1:
-            out[i] = C
-        else:
-            out[i] = C * rho[i] ** nu
+        out[i] = ion_density_at(rho[i], law)

@@ -190,7 +190,6 @@ class TwoFluid:
                                       *work.many(("right_reach", "left_reach"), n_ext_n),
                                       *work.many(("ion_neutral_lo", "ion_neutral_hi"), ni, np.int64),
                                       ions.rho_n, ions.v_n, ions.c)
-        self.law.density_into(ions.rho_n, ions.rho_i)
 
         # -- boundary bands and bared ions (free slab) --------------------------------------
         # (the ions are sorted: both are the first n_lo and the last n_hi ions)
@@ -203,15 +202,16 @@ class TwoFluid:
             n_lo = max(n_lo, band_size(ions.z, ions.h, h_max, bnd.band, False))
             n_hi = max(n_hi, band_size(ions.z, ions.h, h_max, bnd.band, True))
 
-        # -- ion masses (eq. 5) and field ----------------------------------------------------
+        # -- ion density (eq. 4), masses (eq. 5) and field ------------------------------------
         # Each ion's volume is its SPH number-density volume V_a = 1 / sum_b W_ab = h_a / eta,
         # so eq. (5) in closed form gives m_a = rho_i,a V_a: the summation density (eq. 6)
         # then follows eq. (4), and m_a / rho_i,a = V_a holds exactly. The field is the flux
         # an ion carries per volume, B_a = phi_a / V_a, so sum_a m_a B_a / rho_i,a = sum_a phi_a.
         # (Updating m by the ratio rho_i / sum_b m_b W_ab instead leaves odd-even mass modes
         # that the kernel sum cannot see, and B = phi rho_i / m then zigzags.)
-        ambipolar.ion_masses_and_field(ions.h, prm.eta, ions.rho_i, ions.phi,
-                                       prm.induction == "flux" or initial, ions.m, ions.B)
+        ambipolar.ion_masses_and_field(ions.h, prm.eta, ions.rho_n, self.law.params, ions.phi,
+                                       prm.induction == "flux" or initial, ions.rho_i, ions.m,
+                                       ions.B)
         lo_ii, hi_ii = _ranges(zi, h_ii, zi, h_ii, work, "ion_ion")
         (m_i,) = lay_i.extended((ions.m,), (SCALAR,), (work.get("m_i", n_ext_i),))
         rho_sum = lay_i.output(ions.rho_sum, work.get("rho_sum", n_ext_i))
@@ -268,7 +268,6 @@ class TwoFluid:
         prm = self.params
         lay_i = ion_layout
         work = self._work
-        self.law.density_into(neutrals.rho, neutrals.rho_i)
         n_ext_i = lay_i.n_ext
         zi, vd_e = lay_i.extended((ions.z, ions.v_d), (POSITION, VECTOR), work.many(("zi", "vd_e"), n_ext_i))
 
@@ -284,8 +283,8 @@ class TwoFluid:
             lo_n, hi_n = _ranges(neutrals.z, neutrals.h_x, zi, hxi, work, "neutral_ion")
             ambipolar.shepard_interpolate(neutrals.z, neutrals.h_x, 0, neutrals.n, zi, hinv_xi,
                                           vol_i, vd_e, lo_n, hi_n, neutrals.v_d)
-        ambipolar.drag_and_heating(prm.gamma_ad, neutrals.rho_i, neutrals.v_d, neutrals.a_drag,
-                                   neutrals.heat_ad)
+        ambipolar.drag_and_heating(prm.gamma_ad, neutrals.rho, self.law.params, neutrals.v_d,
+                                   neutrals.rho_i, neutrals.a_drag, neutrals.heat_ad)
 
 
 @njit(cache=True)
