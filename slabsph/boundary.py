@@ -130,6 +130,12 @@ class GhostLayout:
         """No ghosts: the extended list is the real particles themselves."""
         return self.n_left == 0 and self.n_right == 0
 
+    @property
+    def slots(self) -> tuple:
+        """``(n_left, n, n_right, mirror, zmin, zmax)``: the layout as compiled code takes it
+        (:func:`extend_field`, :func:`collect_field`)."""
+        return (self.n_left, self.n, self.n_right, self.mirror, self.zmin, self.zmax)
+
     def fill(self, reals, parity, outs, also=()) -> None:
         """Extend several fields at once into preallocated arrays (``outs[f][:n_ext]``);
         the ghost slots of the scalar extended arrays ``also`` (real slots already filled)
@@ -205,6 +211,36 @@ class GhostLayout:
 
     def extend_velocity(self, v: np.ndarray) -> np.ndarray:
         return self._extend_one(v, VECTOR)
+
+
+@njit(cache=True, inline="always")
+def _shares_real_slots(real, ext, n_left):
+    """Whether the real slots of ``ext`` are the memory of ``real`` (``ext`` is ``real``, or
+    a padded view of its buffer, :func:`slabsph.arrays.padded_view`)."""
+    return ext.ctypes.data + n_left * ext.itemsize == real.ctypes.data
+
+
+@njit(cache=True)
+def extend_field(real, ext, slots, parity):
+    """:meth:`GhostLayout.extended` of one field, for compiled code (``slots``:
+    :attr:`GhostLayout.slots`). ``ext`` is what :meth:`GhostLayout.output` gave: ``real``
+    itself without ghosts (nothing to do), a padded view of ``real``'s buffer (its ghost
+    slots are filled) or a scratch array (the real slots are copied first)."""
+    n_left, n, n_right, mirror, zmin, zmax = slots
+    if n_left == 0 and n_right == 0:
+        return
+    if not _shares_real_slots(real, ext, n_left):
+        ext[n_left:n_left + n] = real
+    fill_ghost_slots((ext,), (parity,), n_left, n, n_right, mirror, zmin, zmax)
+
+
+@njit(cache=True)
+def collect_field(ext, real, slots):
+    """:meth:`GhostLayout.collect` for compiled code: the real slots of ``ext`` into ``real``
+    unless they are its memory."""
+    n_left, n = slots[0], slots[1]
+    if not _shares_real_slots(real, ext, n_left):
+        real[:] = ext[n_left:n_left + n]
 
 
 @njit(cache=True, inline="always")

@@ -34,8 +34,8 @@ import numpy as np
 from numba import njit
 
 from .. import arrays
-from ..boundary import (POSITION, SCALAR, VECTOR, band_size, extrapolate_linear,
-                        surface_column_mass)
+from ..boundary import (POSITION, SCALAR, VECTOR, band_size, collect_field, extend_field,
+                        extrapolate_linear, surface_column_mass)
 from ..errors import SmoothingLengthError
 from ..kernels import SUPPORT
 from ..neighbours import number_density_h, pair_ranges
@@ -164,7 +164,6 @@ class TwoFluid:
         # (h_ii is ions.h itself when the ions have no ghosts, and a view of its buffer when
         # they fit in its padding: the ion-ion solve then writes ions.h)
         zi, h_ii = lay_i.extended((ions.z, ions.h), (POSITION, SCALAR), work.many(("zi", "h_ii"), n_ext_i))
-        real_i = slice(lay_i.first, lay_i.last)
 
         # -- smoothing lengths (fixed neighbour number) ------------------------------------
         _solve_h(zi, zi, lay_i.first, lay_i.last, h_ii, prm, "ions among ions", work,
@@ -178,88 +177,46 @@ class TwoFluid:
         _solve_h(neutrals.z, zi, 0, neutrals.n, neutrals.h_x, prm, "neutrals among ions", work,
                  work.get("start_ni", neutrals.n, np.int64), neutrals.h_x_rate, dt)
 
-        # -- neutral quantities at the ions ------------------------------------------------
+        # -- the rest in one compiled call (:func:`ion_rates`) ------------------------------
         hxn, m_n, rho_n, v_n, c_n = lay_n.extended(
             (neutrals.h_x, neutrals.m, neutrals.rho, neutrals.v, neutrals.c),
             (SCALAR, SCALAR, SCALAR, VECTOR, SCALAR),
             work.many(("hxn", "m_n", "rho_n", "v_n", "c_n"), n_ext_n))
-        vol_n, hinv_xn = work.many(("vol_n", "hinv_xn"), n_ext_n)
-        ambipolar.volumes_and_inverse_h(m_n, rho_n, hxn, vol_n, hinv_xn)
-        ambipolar.neutrals_at_targets(ions.z, ions.h_x, 0, ni, zn, hxn, hinv_xn, m_n, vol_n, v_n,
-                                      c_n, start_in,
-                                      *work.many(("right_reach", "left_reach"), n_ext_n),
-                                      *work.many(("ion_neutral_lo", "ion_neutral_hi"), ni, np.int64),
-                                      ions.rho_n, ions.v_n, ions.c)
-
-        # -- boundary bands and bared ions (free slab) --------------------------------------
-        # (the ions are sorted: both are the first n_lo and the last n_hi ions)
-        n_lo = n_hi = 0
-        if not bnd.has_ghosts:
-            # bared ions (beyond the last neutral) join the boundary region (paper, sec. II)
-            n_lo, n_hi = mark_bared(ions.z, neutrals.z, ions.bared)
-        if bnd.kind == "extrapolate":
-            h_max = arrays.largest((ions.h,))
-            n_lo = max(n_lo, band_size(ions.z, ions.h, h_max, bnd.band, False))
-            n_hi = max(n_hi, band_size(ions.z, ions.h, h_max, bnd.band, True))
-
-        # -- ion density (eq. 4), masses (eq. 5) and field ------------------------------------
-        # Each ion's volume is its SPH number-density volume V_a = 1 / sum_b W_ab = h_a / eta,
-        # so eq. (5) in closed form gives m_a = rho_i,a V_a: the summation density (eq. 6)
-        # then follows eq. (4), and m_a / rho_i,a = V_a holds exactly. The field is the flux
-        # an ion carries per volume, B_a = phi_a / V_a, so sum_a m_a B_a / rho_i,a = sum_a phi_a.
-        # (Updating m by the ratio rho_i / sum_b m_b W_ab instead leaves odd-even mass modes
-        # that the kernel sum cannot see, and B = phi rho_i / m then zigzags.)
-        ambipolar.ion_masses_and_field(ions.h, prm.eta, ions.rho_n, self.law.params, ions.phi,
-                                       prm.induction == "flux" or initial, ions.rho_i, ions.m,
-                                       ions.B)
-        lo_ii, hi_ii = _ranges(zi, h_ii, zi, h_ii, work, "ion_ion")
-        (m_i,) = lay_i.extended((ions.m,), (SCALAR,), (work.get("m_i", n_ext_i),))
-        rho_sum = lay_i.output(ions.rho_sum, work.get("rho_sum", n_ext_i))
-        ambipolar.gather_sum(zi, h_ii, lay_i.first, lay_i.last, m_i, lo_ii, hi_ii, rho_sum)
-        lay_i.collect(rho_sum, ions.rho_sum)
-
-        # -- drift velocity (eq. 10 / eq. 7), ion velocity (eq. 13), induction (eq. 14) ----
-        rho_i_e, B_e, c_e = lay_i.extended((ions.rho_i, ions.B, ions.c), (SCALAR, SCALAR, SCALAR),
-                                           work.many(("rho_i_e", "B_e", "c_e"), n_ext_i))
-        vol_i, hinv_ii = work.many(("vol_i", "hinv_ii"), n_ext_i)
-        ambipolar.volumes_and_inverse_h(m_i, rho_i_e, h_ii, vol_i, hinv_ii)
-        # The ion viscosity acts on the ion velocities relative to the neutral flow (the drift;
-        # viscosity_velocity = "drift") or on the full ion velocities of eq. 13 ("ion"). It
-        # depends on the drift itself: it is
-        # evaluated at the predictor v* = v_n + v_d(magnetic) and its self term is treated
-        # implicitly, v_d = (mag + visc(v*) + D v_d*) / (gamma_AD rho_n + D) with
-        # D = -d visc / d v_a. Lagging it by a step, or taking it explicitly, is unstable
-        # once visc dominates the drag on the smallest scales (weak coupling).
-        mag, visc, diag = work.many(("mag", "visc", "diag"), n_ext_i)
-        kernel_args = (zi, h_ii, hinv_ii, vol_i, m_i, rho_i_e, B_e)
-        ambipolar.drift_kernel(*kernel_args, zi, c_e, lo_ii, hi_ii, lay_i.first, lay_i.last,
-                               prm.drift_form, 0.0, 0.0, prm.softening, prm.gradient_correction,
-                               True, mag, visc, diag)
-        drag = work.get("drag", ni)
-        ambipolar.magnetic_drift(mag[real_i], prm.gamma_ad, ions.rho_n, drag, ions.v_d)
-        if prm.alpha_star > 0.0 or prm.beta_star > 0.0:
-            v_rel = ions.v_d if prm.viscosity_on == "drift" else ions.v_n + ions.v_d
-            (v_pred,) = lay_i.extended((v_rel,), (VECTOR,), (work.get("v_pred", n_ext_i),))
-            ambipolar.drift_kernel(*kernel_args, v_pred, c_e, lo_ii, hi_ii, lay_i.first,
-                                   lay_i.last, prm.drift_form, prm.alpha_star, prm.beta_star,
-                                   prm.softening, prm.gradient_correction, False, mag, visc, diag)
-            # (the viscous pass leaves mag untouched)
-            ambipolar.implicit_viscous_drift(mag[real_i], visc[real_i], diag[real_i], drag,
-                                             ions.v_d)
-        if n_lo + n_hi > 0:
-            if ni - n_lo - n_hi < 4:
-                raise ValueError("too few interior ions for the boundary extrapolation")
-            extrapolate_ion_bands(neutrals.z, neutrals.m, ions.z, n_lo, n_hi,
-                                  work.get("sigma_n", neutrals.n), work.get("sigma_i", ni),
-                                  ions.v_d)
-        arrays.add_into(ions.v, ions.v_n, ions.v_d)
-        if induction is not None:
-            v_ind = {"ion": ions.v, "neutral": ions.v_n, "drift": ions.v_d}[induction]
-            (v_ind_e,) = lay_i.extended((v_ind,), (VECTOR,), (work.get("v_ind", n_ext_i),))
-            dbdt = lay_i.output(ions.dBdt, work.get("dbdt", n_ext_i))
-            ambipolar.induction_kernel(zi, hinv_ii, vol_i, B_e, v_ind_e, lo_ii, hi_ii, lay_i.first,
-                                       lay_i.last, prm.gradient_correction, dbdt)
-            lay_i.collect(dbdt, ions.dBdt)
+        visc_on_drift = prm.viscosity_on == "drift"
+        v_rel = ions.v_d if visc_on_drift else work.get("v_rel", ni)
+        v_ind = {"ion": ions.v, "neutral": ions.v_n, "drift": ions.v_d, None: ions.v}[induction]
+        # the ion fields extended inside: the real arrays without ghosts, else views of
+        # their padded buffers or scratch arrays (GhostLayout.output)
+        ext_i = work.many(("m_i", "rho_sum", "rho_i_e", "B_e", "c_e", "v_pred", "v_ind", "dbdt"),
+                          n_ext_i)
+        m_i, rho_sum, rho_i_e, B_e, c_e, v_pred, v_ind_e, dbdt = (
+            (ions.m, ions.rho_sum, ions.rho_i, ions.B, ions.c, v_rel, v_ind, ions.dBdt)
+            if lay_i.is_identity else
+            tuple([lay_i.output(real, scratch) for real, scratch in zip(
+                (ions.m, ions.rho_sum, ions.rho_i, ions.B, ions.c, v_rel, v_ind, ions.dBdt),
+                ext_i)]))
+        status = ion_rates(
+            # neutrals (extended by their layout) and their work arrays
+            neutrals.z, neutrals.m, zn, hxn, m_n, rho_n, v_n, c_n,
+            *work.many(("vol_n", "hinv_xn", "right_reach", "left_reach"), n_ext_n),
+            work.get("sigma_n", neutrals.n),
+            # ions
+            ions.z, ions.h, ions.h_x, ions.phi, start_in, ions.bared, ions.rho_n, ions.v_n,
+            ions.c, ions.rho_i, ions.m, ions.B, ions.rho_sum, ions.v_d, ions.v, ions.dBdt,
+            *work.many(("ion_neutral_lo", "ion_neutral_hi"), ni, np.int64),
+            *work.many(("drag", "sigma_i"), ni),
+            # ions extended (lay_i.slots)
+            zi, h_ii, m_i, rho_sum, rho_i_e, B_e, c_e, v_rel, v_pred, v_ind, v_ind_e, dbdt,
+            *work.many(("ion_ion_lo", "ion_ion_hi"), n_ext_i, np.int64),
+            *work.many(("vol_i", "hinv_ii", "mag", "visc", "diag"), n_ext_i),
+            *work.many(("right_reach_i", "left_reach_i"), n_ext_i), lay_i.slots,
+            # parameters
+            prm.eta, self.law.params, prm.induction == "flux" or initial, prm.drift_form,
+            prm.alpha_star, prm.beta_star, prm.softening, prm.gradient_correction, prm.gamma_ad,
+            visc_on_drift, _INDUCTION_CODES[induction], not bnd.has_ghosts,
+            bnd.kind == "extrapolate", bnd.band)
+        if status:
+            raise ValueError("too few interior ions for the boundary extrapolation")
         return lay_i
 
     def neutral_coupling(self, neutrals, ions, ion_layout) -> None:
@@ -285,6 +242,105 @@ class TwoFluid:
                                           vol_i, vd_e, lo_n, hi_n, neutrals.v_d)
         ambipolar.drag_and_heating(prm.gamma_ad, neutrals.rho, self.law.params, neutrals.v_d,
                                    neutrals.rho_i, neutrals.a_drag, neutrals.heat_ad)
+
+
+#: ``induction`` of :meth:`TwoFluid.ion_drift` as :func:`ion_rates` takes it.
+_INDUCTION_CODES = {None: 0, "ion": 1, "neutral": 2, "drift": 3}
+
+
+@njit(cache=True)
+def ion_rates(z_n, m_n_real, zn, hxn, m_n, rho_n, v_n, c_n, vol_n, hinv_xn, right_reach_n,
+              left_reach_n, sigma_n,
+              z, h, h_x, phi, start_in, bared, rho_n_i, v_n_i, c, rho_i, m, B, rho_sum, v_d, v,
+              dBdt, lo_in, hi_in, drag, sigma_i,
+              zi, h_ii, m_i, rho_sum_e, rho_i_e, B_e, c_e, v_rel, v_pred, v_ind, v_ind_e, dbdt_e,
+              lo_ii, hi_ii, vol_i, hinv_ii, mag, visc, diag, right_reach_i, left_reach_i, slots,
+              eta, law, field_from_flux, form, alpha_s, beta_s, eps, correct, gamma_ad,
+              visc_on_drift, induction, free, extrapolate, band):
+    """Steps 2-5 of :meth:`TwoFluid.ion_drift` once the smoothing lengths are solved, in one
+    call: a kernel called from Python costs some 2 us more than from here, and the step
+    makes 17 of these calls (with the Python between them, 5% of a step at N = 1e4).
+
+    Arguments: the neutrals (``z_n``, ``m_n_real``), their fields extended by their layout
+    (``zn .. c_n``) and work arrays; the ions' arrays (``z .. dBdt``: ``rho_n_i``, ``v_n_i``,
+    ``c`` are the neutral quantities at the ions) and work arrays; the ions' extended fields,
+    each ``GhostLayout.output`` of its real array (:func:`slabsph.boundary.extend_field`;
+    ``v_rel`` is the velocity the ion viscosity acts on, ``v_d`` itself with
+    ``visc_on_drift``, ``v_ind`` that of eq. 14) and their layout ``slots``; then the
+    parameters: the ionisation ``law``, eq. (10) or (7) as ``form``, the ion viscosity
+    (``alpha_s``, ``beta_s``, ``eps``), ``induction`` (:data:`_INDUCTION_CODES`), a ``free``
+    slab (bared ions) with ``extrapolate``-d boundary ``band``-s.
+
+    Returns 0, or 1 where the boundary bands leave fewer than 4 interior ions.
+    """
+    ni = z.shape[0]
+    first, last = slots[0], slots[0] + slots[1]
+    # neutral quantities at the ions: eq. (3)'s density, Shepard-interpolated v and c
+    ambipolar.volumes_and_inverse_h(m_n, rho_n, hxn, vol_n, hinv_xn)
+    ambipolar.neutrals_at_targets(z, h_x, 0, ni, zn, hxn, hinv_xn, m_n, vol_n, v_n, c_n,
+                                  start_in, right_reach_n, left_reach_n, lo_in, hi_in, rho_n_i,
+                                  v_n_i, c)
+
+    # boundary bands and bared ions (free slab; the ions are sorted: both are the first
+    # n_lo and the last n_hi ions)
+    n_lo = n_hi = 0
+    if free:
+        # bared ions (beyond the last neutral) join the boundary region (paper, sec. II)
+        n_lo, n_hi = mark_bared(z, z_n, bared)
+    if extrapolate:
+        h_max = arrays.largest((h,))
+        n_lo = max(n_lo, band_size(z, h, h_max, band, False))
+        n_hi = max(n_hi, band_size(z, h, h_max, band, True))
+
+    # ion density (eq. 4), masses (eq. 5) and field, summation density (eq. 6).
+    # Each ion's volume is its SPH number-density volume V_a = 1 / sum_b W_ab = h_a / eta,
+    # so eq. (5) in closed form gives m_a = rho_i,a V_a: the summation density (eq. 6)
+    # then follows eq. (4), and m_a / rho_i,a = V_a holds exactly. The field is the flux
+    # an ion carries per volume, B_a = phi_a / V_a, so sum_a m_a B_a / rho_i,a = sum_a phi_a.
+    # (Updating m by the ratio rho_i / sum_b m_b W_ab instead leaves odd-even mass modes
+    # that the kernel sum cannot see, and B = phi rho_i / m then zigzags.)
+    ambipolar.ion_masses_and_field(h, eta, rho_n_i, law, phi, field_from_flux, rho_i, m, B)
+    pair_ranges(zi, h_ii, zi, h_ii, lo_ii, hi_ii, right_reach_i, left_reach_i, True)
+    extend_field(m, m_i, slots, SCALAR)
+    ambipolar.gather_sum(zi, h_ii, first, last, m_i, lo_ii, hi_ii, rho_sum_e)
+    collect_field(rho_sum_e, rho_sum, slots)
+
+    # drift velocity (eq. 10 / eq. 7), ion velocity (eq. 13), induction (eq. 14)
+    extend_field(rho_i, rho_i_e, slots, SCALAR)
+    extend_field(B, B_e, slots, SCALAR)
+    extend_field(c, c_e, slots, SCALAR)
+    ambipolar.volumes_and_inverse_h(m_i, rho_i_e, h_ii, vol_i, hinv_ii)
+    # The ion viscosity acts on the ion velocities relative to the neutral flow (the drift;
+    # viscosity_velocity = "drift") or on the full ion velocities of eq. 13 ("ion"). It
+    # depends on the drift itself: it is evaluated at the predictor v* = v_n + v_d(magnetic)
+    # and its self term is treated implicitly, v_d = (mag + visc(v*) + D v_d*) /
+    # (gamma_AD rho_n + D) with D = -d visc / d v_a. Lagging it by a step, or taking it
+    # explicitly, is unstable once visc dominates the drag on the smallest scales (weak
+    # coupling).
+    ambipolar.drift_kernel(zi, h_ii, hinv_ii, vol_i, m_i, rho_i_e, B_e, zi, c_e, lo_ii, hi_ii,
+                           first, last, form, 0.0, 0.0, eps, correct, True, mag, visc, diag)
+    ambipolar.magnetic_drift(mag[first:last], gamma_ad, rho_n_i, drag, v_d)
+    if alpha_s > 0.0 or beta_s > 0.0:
+        if not visc_on_drift:
+            arrays.add_into(v_rel, v_n_i, v_d)
+        extend_field(v_rel, v_pred, slots, VECTOR)
+        ambipolar.drift_kernel(zi, h_ii, hinv_ii, vol_i, m_i, rho_i_e, B_e, v_pred, c_e, lo_ii,
+                               hi_ii, first, last, form, alpha_s, beta_s, eps, correct, False,
+                               mag, visc, diag)
+        # (the viscous pass leaves mag untouched)
+        ambipolar.implicit_viscous_drift(mag[first:last], visc[first:last], diag[first:last],
+                                         drag, v_d)
+    if n_lo + n_hi > 0:
+        if ni - n_lo - n_hi < 4:
+            return 1
+        extrapolate_ion_bands(z_n, m_n_real, z, n_lo, n_hi, sigma_n, sigma_i, v_d)
+    arrays.add_into(v, v_n_i, v_d)
+    if induction > 0:
+        extend_field(v_ind, v_ind_e, slots, VECTOR)
+        ambipolar.induction_kernel(zi, hinv_ii, vol_i, B_e, v_ind_e, lo_ii, hi_ii, first, last,
+                                   correct, dbdt_e)
+        collect_field(dbdt_e, dBdt, slots)
+    return 0
 
 
 @njit(cache=True)
