@@ -71,22 +71,14 @@ class TwoFluidParams:
                    split_drift=cfg.timestep.ad_integrator == "sts")
 
 
-#: ``h_rate`` of the solves that take no extrapolated guesses: an empty array rather than
-#: None, so that :func:`number_density_h` has one compiled signature.
+#: ``h_rate`` of the solve that takes no extrapolated guesses (the ions among the ions): an
+#: empty array rather than None, so that :func:`number_density_h` has one compiled signature.
 _NO_RATE = np.empty(0)
 
-
-def _solve_h(zt, zs, first, last, h, prm, what, work, start, h_rate=_NO_RATE, dt=0.0):
-    """The number-density h of targets among sources (``start`` takes each target's first
-    source at or right of it; the targets themselves where ``zs`` is ``zt``); with
-    ``h_rate`` and ``dt > 0``, from guesses extrapolated over ``dt`` (and ``h_rate``
-    updated)."""
-    n_out = work.get("solve_n", zt.shape[0])
-    it = work.get("solve_it", zt.shape[0], np.int64)
-    if number_density_h(zt, zs, first, last, h, prm.eta, prm.h_tol, prm.h_max_iter, n_out, it,
-                        start, zs is zt, h_rate, dt):
-        bad = first + int(np.argmin(it[first:last]))
-        raise SmoothingLengthError(f"{what}: smoothing length did not converge at z = {zt[bad]:.6g}")
+#: The number-density solves of :func:`ion_rates`, by the status it returns when one fails.
+_SOLVES = {1: "ions among ions", 2: "ions among neutrals", 3: "neutrals among ions"}
+#: The status of :func:`ion_rates` where the boundary bands leave too few interior ions.
+_TOO_FEW_INTERIOR = 4
 
 
 def _ranges(zt, ht, zs, hs, work, name):
@@ -165,23 +157,13 @@ class TwoFluid:
         # they fit in its padding: the ion-ion solve then writes ions.h)
         zi, h_ii = lay_i.extended((ions.z, ions.h), (POSITION, SCALAR), work.many(("zi", "h_ii"), n_ext_i))
 
-        # -- smoothing lengths (fixed neighbour number) ------------------------------------
-        _solve_h(zi, zi, lay_i.first, lay_i.last, h_ii, prm, "ions among ions", work,
-                 work.get("start_ii", n_ext_i, np.int64))
-        if not lay_i.is_identity:      # the solved h to the real ions and to the ghosts
-            lay_i.collect(h_ii, ions.h)
-            lay_i.fill_ghosts((h_ii,), (SCALAR,))
-        start_in = work.get("start_in", ni, np.int64)     # also for the neutrals at the ions
-        _solve_h(ions.z, zn, 0, ni, ions.h_x, prm, "ions among neutrals", work, start_in,
-                 ions.h_x_rate, dt)
-        _solve_h(neutrals.z, zi, 0, neutrals.n, neutrals.h_x, prm, "neutrals among ions", work,
-                 work.get("start_ni", neutrals.n, np.int64), neutrals.h_x_rate, dt)
-
         # -- the rest in one compiled call (:func:`ion_rates`) ------------------------------
-        hxn, m_n, rho_n, v_n, c_n = lay_n.extended(
-            (neutrals.h_x, neutrals.m, neutrals.rho, neutrals.v, neutrals.c),
-            (SCALAR, SCALAR, SCALAR, VECTOR, SCALAR),
-            work.many(("hxn", "m_n", "rho_n", "v_n", "c_n"), n_ext_n))
+        m_n, rho_n, v_n, c_n = lay_n.extended(
+            (neutrals.m, neutrals.rho, neutrals.v, neutrals.c), (SCALAR, SCALAR, VECTOR, SCALAR),
+            work.many(("m_n", "rho_n", "v_n", "c_n"), n_ext_n))
+        # (the neutrals' h_x is solved inside: extended there)
+        hxn = lay_n.output(neutrals.h_x, work.get("hxn", n_ext_n))
+        n_solve = max(n_ext_i, ni, neutrals.n)
         visc_on_drift = prm.viscosity_on == "drift"
         v_rel = ions.v_d if visc_on_drift else work.get("v_rel", ni)
         v_ind = {"ion": ions.v, "neutral": ions.v_n, "drift": ions.v_d, None: ions.v}[induction]
@@ -196,27 +178,37 @@ class TwoFluid:
                 (ions.m, ions.rho_sum, ions.rho_i, ions.B, ions.c, v_rel, v_ind, ions.dBdt),
                 ext_i)]))
         status = ion_rates(
-            # neutrals (extended by their layout) and their work arrays
-            neutrals.z, neutrals.m, zn, hxn, m_n, rho_n, v_n, c_n,
+            # neutrals, their fields extended by their layout (lay_n.slots) and work arrays
+            neutrals.z, neutrals.m, neutrals.h_x, neutrals.h_x_rate, zn, hxn, m_n, rho_n, v_n,
+            c_n, lay_n.slots, work.get("start_ni", neutrals.n, np.int64),
             *work.many(("vol_n", "hinv_xn", "right_reach", "left_reach"), n_ext_n),
             work.get("sigma_n", neutrals.n),
             # ions
-            ions.z, ions.h, ions.h_x, ions.phi, start_in, ions.bared, ions.rho_n, ions.v_n,
+            ions.z, ions.h, ions.h_x, ions.h_x_rate, ions.phi, ions.bared, ions.rho_n, ions.v_n,
             ions.c, ions.rho_i, ions.m, ions.B, ions.rho_sum, ions.v_d, ions.v, ions.dBdt,
-            *work.many(("ion_neutral_lo", "ion_neutral_hi"), ni, np.int64),
+            *work.many(("start_in", "ion_neutral_lo", "ion_neutral_hi"), ni, np.int64),
             *work.many(("drag", "sigma_i"), ni),
+            # the solves' outputs (as long as the longest of their targets)
+            work.get("solve_n", n_solve), work.get("solve_it", n_solve, np.int64),
             # ions extended (lay_i.slots)
-            zi, h_ii, m_i, rho_sum, rho_i_e, B_e, c_e, v_rel, v_pred, v_ind, v_ind_e, dbdt,
+            zi, h_ii, work.get("start_ii", n_ext_i, np.int64), m_i, rho_sum, rho_i_e, B_e, c_e,
+            v_rel, v_pred, v_ind, v_ind_e, dbdt,
             *work.many(("ion_ion_lo", "ion_ion_hi"), n_ext_i, np.int64),
             *work.many(("vol_i", "hinv_ii", "mag", "visc", "diag"), n_ext_i),
             *work.many(("right_reach_i", "left_reach_i"), n_ext_i), lay_i.slots,
             # parameters
-            prm.eta, self.law.params, prm.induction == "flux" or initial, prm.drift_form,
-            prm.alpha_star, prm.beta_star, prm.softening, prm.gradient_correction, prm.gamma_ad,
+            prm.eta, prm.h_tol, prm.h_max_iter, dt, _NO_RATE, self.law.params,
+            prm.induction == "flux" or initial, prm.drift_form, prm.alpha_star, prm.beta_star, prm.softening, prm.gradient_correction, prm.gamma_ad,
             visc_on_drift, _INDUCTION_CODES[induction], not bnd.has_ghosts,
             bnd.kind == "extrapolate", bnd.band)
-        if status:
+        if status == _TOO_FEW_INTERIOR:
             raise ValueError("too few interior ions for the boundary extrapolation")
+        if status:
+            zt, first, last = {1: (zi, lay_i.first, lay_i.last), 2: (ions.z, 0, ni),
+                               3: (neutrals.z, 0, neutrals.n)}[status]
+            bad = first + int(np.argmin(work.get("solve_it", n_solve, np.int64)[first:last]))
+            raise SmoothingLengthError(f"{_SOLVES[status]}: smoothing length did not converge "
+                                       f"at z = {zt[bad]:.6g}")
         return lay_i
 
     def neutral_coupling(self, neutrals, ions, ion_layout) -> None:
@@ -249,21 +241,24 @@ _INDUCTION_CODES = {None: 0, "ion": 1, "neutral": 2, "drift": 3}
 
 
 @njit(cache=True)
-def ion_rates(z_n, m_n_real, zn, hxn, m_n, rho_n, v_n, c_n, vol_n, hinv_xn, right_reach_n,
-              left_reach_n, sigma_n,
-              z, h, h_x, phi, start_in, bared, rho_n_i, v_n_i, c, rho_i, m, B, rho_sum, v_d, v,
-              dBdt, lo_in, hi_in, drag, sigma_i,
-              zi, h_ii, m_i, rho_sum_e, rho_i_e, B_e, c_e, v_rel, v_pred, v_ind, v_ind_e, dbdt_e,
+def ion_rates(z_n, m_n_real, h_x_n, h_x_rate_n, zn, hxn, m_n, rho_n, v_n, c_n, slots_n,
+              start_ni, vol_n, hinv_xn, right_reach_n, left_reach_n, sigma_n,
+              z, h, h_x, h_x_rate, phi, bared, rho_n_i, v_n_i, c, rho_i, m, B, rho_sum, v_d, v,
+              dBdt, start_in, lo_in, hi_in, drag, sigma_i, solve_n, solve_it,
+              zi, h_ii, start_ii, m_i, rho_sum_e, rho_i_e, B_e, c_e, v_rel, v_pred, v_ind, v_ind_e, dbdt_e,
               lo_ii, hi_ii, vol_i, hinv_ii, mag, visc, diag, right_reach_i, left_reach_i, slots,
-              eta, law, field_from_flux, form, alpha_s, beta_s, eps, correct, gamma_ad,
+              eta, h_tol, h_max_iter, dt, no_rate, law, field_from_flux, form, alpha_s, beta_s, eps, correct, gamma_ad,
               visc_on_drift, induction, free, extrapolate, band):
-    """Steps 2-5 of :meth:`TwoFluid.ion_drift` once the smoothing lengths are solved, in one
-    call: a kernel called from Python costs some 2 us more than from here, and the step
-    makes 17 of these calls (with the Python between them, 5% of a step at N = 1e4).
+    """Steps 1-5 of :meth:`TwoFluid.ion_drift` once the ions are sorted and their ghost
+    layout is known, in one call: a kernel called from Python costs some 2 us more than
+    from here, and the step makes 20 of these calls (with the Python between them, 8% of a
+    step at N = 1e4).
 
-    Arguments: the neutrals (``z_n``, ``m_n_real``), their fields extended by their layout
-    (``zn .. c_n``) and work arrays; the ions' arrays (``z .. dBdt``: ``rho_n_i``, ``v_n_i``,
-    ``c`` are the neutral quantities at the ions) and work arrays; the ions' extended fields,
+    Arguments: the neutrals' arrays (``z_n .. h_x_rate_n``), their fields extended by their
+    layout ``slots_n`` (``zn .. c_n``; ``hxn`` is ``GhostLayout.output`` of ``h_x_n``, solved
+    here) and work arrays; the ions' arrays (``z .. dBdt``: ``rho_n_i``, ``v_n_i``, ``c`` are
+    the neutral quantities at the ions) and work arrays, with ``solve_n``, ``solve_it`` as
+    long as the longest of the solves' targets; the ions' extended fields,
     each ``GhostLayout.output`` of its real array (:func:`slabsph.boundary.extend_field`;
     ``v_rel`` is the velocity the ion viscosity acts on, ``v_d`` itself with
     ``visc_on_drift``, ``v_ind`` that of eq. 14) and their layout ``slots``; then the
@@ -271,10 +266,28 @@ def ion_rates(z_n, m_n_real, zn, hxn, m_n, rho_n, v_n, c_n, vol_n, hinv_xn, righ
     (``alpha_s``, ``beta_s``, ``eps``), ``induction`` (:data:`_INDUCTION_CODES`), a ``free``
     slab (bared ions) with ``extrapolate``-d boundary ``band``-s.
 
-    Returns 0, or 1 where the boundary bands leave fewer than 4 interior ions.
+    Returns 0; the key of the solve in :data:`_SOLVES` that failed (its ``solve_it`` is -1
+    where it did not converge); or :data:`_TOO_FEW_INTERIOR` where the boundary bands leave
+    fewer than 4 interior ions.
     """
-    ni = z.shape[0]
+    ni, nn = z.shape[0], z_n.shape[0]
     first, last = slots[0], slots[0] + slots[1]
+    # smoothing lengths (fixed neighbour number; h_ii is h itself without ghosts, else a
+    # view of its buffer or a scratch array): ions among ions, ions among neutrals (from
+    # guesses extrapolated over dt), neutrals among ions (likewise)
+    if number_density_h(zi, zi, first, last, h_ii, eta, h_tol, h_max_iter, solve_n, solve_it,
+                        start_ii, True, no_rate, 0.0):
+        return 1
+    collect_field(h_ii, h, slots)
+    extend_field(h, h_ii, slots, SCALAR)
+    if number_density_h(z, zn, 0, ni, h_x, eta, h_tol, h_max_iter, solve_n[:ni], solve_it[:ni],
+                        start_in, False, h_x_rate, dt):
+        return 2
+    if number_density_h(z_n, zi, 0, nn, h_x_n, eta, h_tol, h_max_iter, solve_n[:nn],
+                        solve_it[:nn], start_ni, False, h_x_rate_n, dt):
+        return 3
+    extend_field(h_x_n, hxn, slots_n, SCALAR)
+
     # neutral quantities at the ions: eq. (3)'s density, Shepard-interpolated v and c
     ambipolar.volumes_and_inverse_h(m_n, rho_n, hxn, vol_n, hinv_xn)
     ambipolar.neutrals_at_targets(z, h_x, 0, ni, zn, hxn, hinv_xn, m_n, vol_n, v_n, c_n,
@@ -332,7 +345,7 @@ def ion_rates(z_n, m_n_real, zn, hxn, m_n, rho_n, v_n, c_n, vol_n, hinv_xn, righ
                                          drag, v_d)
     if n_lo + n_hi > 0:
         if ni - n_lo - n_hi < 4:
-            return 1
+            return _TOO_FEW_INTERIOR
         extrapolate_ion_bands(z_n, m_n_real, z, n_lo, n_hi, sigma_n, sigma_i, v_d)
     arrays.add_into(v, v_n_i, v_d)
     if induction > 0:
