@@ -17,9 +17,10 @@ After the neutral densities (eq. 3) are known, :meth:`TwoFluid.evaluate`
 6. interpolates the drift to the neutrals (Neville polynomial through the nearest ions,
    or SPH) and returns the drag acceleration (eq. 11) and the heating rate (eq. 28).
 
-Steps 1-5 are :meth:`TwoFluid.ion_drift`, step 6 :meth:`TwoFluid.neutral_coupling`: the
-super steps of the drift (``[timestep] ad_integrator = "sts"``, :mod:`slabsph.sts`) move
-the ions through frozen neutrals and need only the first (:meth:`TwoFluid.drift_rate`).
+All are :meth:`TwoFluid.ion_drift` (step 6 with ``neutral_part``), most of them in one
+compiled call (:func:`ion_rates`): the super steps of the drift (``[timestep]
+ad_integrator = "sts"``, :mod:`slabsph.sts`) move the ions through frozen neutrals and need
+only steps 1-5 (:meth:`TwoFluid.drift_rate`).
 
 On a free slab (``extrapolate``) the ions of the surface bands, and bared ions (beyond
 the last neutral, so with no neutral neighbour), get their drift by linear
@@ -81,13 +82,6 @@ _SOLVES = {1: "ions among ions", 2: "ions among neutrals", 3: "neutrals among io
 _TOO_FEW_INTERIOR = 4
 
 
-def _ranges(zt, ht, zs, hs, work, name):
-    lo, hi = work.many((name + "_lo", name + "_hi"), zt.shape[0], np.int64)
-    pair_ranges(zt, ht, zs, hs, lo, hi, *work.many(("right_reach", "left_reach"), zs.shape[0]),
-                zt is zs)
-    return lo, hi
-
-
 class TwoFluid:
     """Ions, the ionisation law and the drift/drag/induction coupling to the neutrals."""
 
@@ -112,10 +106,9 @@ class TwoFluid:
         ``split_drift``, where the super steps have solved them since.
         """
         split = self.params.split_drift
-        ion_layout = self.ion_drift(neutrals, ions, neutral_layout, initial,
-                                    induction="neutral" if split else "ion",
-                                    dt=0.0 if split else dt)
-        self.neutral_coupling(neutrals, ions, ion_layout)
+        self.ion_drift(neutrals, ions, neutral_layout, initial,
+                       induction="neutral" if split else "ion", dt=0.0 if split else dt,
+                       neutral_part=True)
 
     def drift_rate(self, neutrals, ions, neutral_layout):
         """The ambipolar operator of the super steps at the current ion positions (neutrals
@@ -126,7 +119,7 @@ class TwoFluid:
         return ions.v_d, (ions.dBdt if eq14 else None)
 
     def ion_drift(self, neutrals, ions, neutral_layout, initial: bool = False,
-                  induction: str | None = "ion", dt: float = 0.0):
+                  induction: str | None = "ion", dt: float = 0.0, neutral_part: bool = False):
         """The ion part (steps 1-5): sort, ghosts, smoothing lengths, neutral quantities at the
         ions, ionisation, masses, field, drift velocity, ion velocity and induction rate.
 
@@ -134,7 +127,9 @@ class TwoFluid:
         ``v_n + v_d``), ``"neutral"`` (``v_n``), ``"drift"`` (``v_d``), or None to skip it.
         ``dt > 0``: the guesses of ``h_x`` of both species are extrapolated over ``dt`` by
         their ``h_x_rate`` (:func:`slabsph.neighbours.number_density_h`), which takes the
-        change of this solve. Returns the ion ghost layout for :meth:`neutral_coupling`.
+        change of this solve. ``neutral_part``: also step 6, the ion density at the
+        neutrals (eq. 4), the drift interpolated to them, the drag (eq. 11) and the heating
+        (eq. 28). Returns the ion ghost layout.
         """
         prm = self.params
         bnd = self.boundary
@@ -169,14 +164,13 @@ class TwoFluid:
         v_ind = {"ion": ions.v, "neutral": ions.v_n, "drift": ions.v_d, None: ions.v}[induction]
         # the ion fields extended inside: the real arrays without ghosts, else views of
         # their padded buffers or scratch arrays (GhostLayout.output)
-        ext_i = work.many(("m_i", "rho_sum", "rho_i_e", "B_e", "c_e", "v_pred", "v_ind", "dbdt"),
-                          n_ext_i)
-        m_i, rho_sum, rho_i_e, B_e, c_e, v_pred, v_ind_e, dbdt = (
-            (ions.m, ions.rho_sum, ions.rho_i, ions.B, ions.c, v_rel, v_ind, ions.dBdt)
-            if lay_i.is_identity else
-            tuple([lay_i.output(real, scratch) for real, scratch in zip(
-                (ions.m, ions.rho_sum, ions.rho_i, ions.B, ions.c, v_rel, v_ind, ions.dBdt),
-                ext_i)]))
+        reals = (ions.m, ions.rho_sum, ions.rho_i, ions.B, ions.c, v_rel, v_ind, ions.dBdt,
+                 ions.v_d, ions.h_x)
+        m_i, rho_sum, rho_i_e, B_e, c_e, v_pred, v_ind_e, dbdt, vd_e, hxi = (
+            reals if lay_i.is_identity else
+            tuple([lay_i.output(real, scratch) for real, scratch in zip(reals, work.many(
+                ("m_i", "rho_sum", "rho_i_e", "B_e", "c_e", "v_pred", "v_ind", "dbdt", "vd_e",
+                 "hxi"), n_ext_i))]))
         status = ion_rates(
             # neutrals, their fields extended by their layout (lay_n.slots) and work arrays
             neutrals.z, neutrals.m, neutrals.h_x, neutrals.h_x_rate, zn, hxn, m_n, rho_n, v_n,
@@ -198,9 +192,15 @@ class TwoFluid:
             *work.many(("right_reach_i", "left_reach_i"), n_ext_i), lay_i.slots,
             # parameters
             prm.eta, prm.h_tol, prm.h_max_iter, dt, _NO_RATE, self.law.params,
-            prm.induction == "flux" or initial, prm.drift_form, prm.alpha_star, prm.beta_star, prm.softening, prm.gradient_correction, prm.gamma_ad,
-            visc_on_drift, _INDUCTION_CODES[induction], not bnd.has_ghosts,
-            bnd.kind == "extrapolate", bnd.band)
+            prm.induction == "flux" or initial, prm.drift_form, prm.alpha_star, prm.beta_star,
+            prm.softening, prm.gradient_correction, prm.gamma_ad, visc_on_drift,
+            _INDUCTION_CODES[induction], not bnd.has_ghosts, bnd.kind == "extrapolate", bnd.band,
+            # step 6
+            neutral_part, prm.neutral_drift != "neville", prm.neville_points, neutrals.rho,
+            neutrals.rho_i, neutrals.v_d, neutrals.a_drag, neutrals.heat_ad, vd_e, hxi,
+            work.get("hinv_xi", n_ext_i),
+            *work.many(("neville_start", "neutral_ion_lo", "neutral_ion_hi"), neutrals.n,
+                       np.int64))
         if status == _TOO_FEW_INTERIOR:
             raise ValueError("too few interior ions for the boundary extrapolation")
         if status:
@@ -210,30 +210,6 @@ class TwoFluid:
             raise SmoothingLengthError(f"{_SOLVES[status]}: smoothing length did not converge "
                                        f"at z = {zt[bad]:.6g}")
         return lay_i
-
-    def neutral_coupling(self, neutrals, ions, ion_layout) -> None:
-        """The neutral part (step 6), after :meth:`ion_drift`: ion density at the neutrals
-        (eq. 4), the drift interpolated to them, the drag (eq. 11) and the heating (eq. 28)."""
-        prm = self.params
-        lay_i = ion_layout
-        work = self._work
-        n_ext_i = lay_i.n_ext
-        zi, vd_e = lay_i.extended((ions.z, ions.v_d), (POSITION, VECTOR), work.many(("zi", "vd_e"), n_ext_i))
-
-        # -- drift at the neutrals, drag (eq. 11) and heating (eq. 28) --------------------
-        if prm.neutral_drift == "neville":
-            ambipolar.neville_interpolate(neutrals.z, zi, vd_e, prm.neville_points, neutrals.v_d,
-                                          work.get("neville_start", neutrals.n, np.int64))
-        else:
-            hxi, m_i, rho_i_e = lay_i.extended((ions.h_x, ions.m, ions.rho_i), (SCALAR, SCALAR, SCALAR),
-                                               work.many(("hxi", "m_i", "rho_i_e"), n_ext_i))
-            vol_i, hinv_xi = work.many(("vol_i", "hinv_xi"), n_ext_i)
-            ambipolar.volumes_and_inverse_h(m_i, rho_i_e, hxi, vol_i, hinv_xi)   # V = m / rho_i
-            lo_n, hi_n = _ranges(neutrals.z, neutrals.h_x, zi, hxi, work, "neutral_ion")
-            ambipolar.shepard_interpolate(neutrals.z, neutrals.h_x, 0, neutrals.n, zi, hinv_xi,
-                                          vol_i, vd_e, lo_n, hi_n, neutrals.v_d)
-        ambipolar.drag_and_heating(prm.gamma_ad, neutrals.rho, self.law.params, neutrals.v_d,
-                                   neutrals.rho_i, neutrals.a_drag, neutrals.heat_ad)
 
 
 #: ``induction`` of :meth:`TwoFluid.ion_drift` as :func:`ion_rates` takes it.
@@ -245,14 +221,16 @@ def ion_rates(z_n, m_n_real, h_x_n, h_x_rate_n, zn, hxn, m_n, rho_n, v_n, c_n, s
               start_ni, vol_n, hinv_xn, right_reach_n, left_reach_n, sigma_n,
               z, h, h_x, h_x_rate, phi, bared, rho_n_i, v_n_i, c, rho_i, m, B, rho_sum, v_d, v,
               dBdt, start_in, lo_in, hi_in, drag, sigma_i, solve_n, solve_it,
-              zi, h_ii, start_ii, m_i, rho_sum_e, rho_i_e, B_e, c_e, v_rel, v_pred, v_ind, v_ind_e, dbdt_e,
-              lo_ii, hi_ii, vol_i, hinv_ii, mag, visc, diag, right_reach_i, left_reach_i, slots,
-              eta, h_tol, h_max_iter, dt, no_rate, law, field_from_flux, form, alpha_s, beta_s, eps, correct, gamma_ad,
-              visc_on_drift, induction, free, extrapolate, band):
+              zi, h_ii, start_ii, m_i, rho_sum_e, rho_i_e, B_e, c_e, v_rel, v_pred, v_ind, v_ind_e,
+              dbdt_e, lo_ii, hi_ii, vol_i, hinv_ii, mag, visc, diag, right_reach_i, left_reach_i, slots,
+              eta, h_tol, h_max_iter, dt, no_rate, law, field_from_flux, form, alpha_s, beta_s,
+              eps, correct, gamma_ad, visc_on_drift, induction, free, extrapolate, band,
+              neutral_part, sph_drift, neville_points, rho_nn, rho_i_n, v_d_n, a_drag, heat_ad,
+              vd_e, hxi, hinv_xi, neville_start, lo_ni, hi_ni):
     """Steps 1-5 of :meth:`TwoFluid.ion_drift` once the ions are sorted and their ghost
-    layout is known, in one call: a kernel called from Python costs some 2 us more than
-    from here, and the step makes 20 of these calls (with the Python between them, 8% of a
-    step at N = 1e4).
+    layout is known, and with ``neutral_part`` step 6, in one call: a kernel called from
+    Python costs some 2 us more than from here, and the step makes 22 of these calls (with
+    the Python between them, 9% of a step at N = 1e4).
 
     Arguments: the neutrals' arrays (``z_n .. h_x_rate_n``), their fields extended by their
     layout ``slots_n`` (``zn .. c_n``; ``hxn`` is ``GhostLayout.output`` of ``h_x_n``, solved
@@ -264,7 +242,11 @@ def ion_rates(z_n, m_n_real, h_x_n, h_x_rate_n, zn, hxn, m_n, rho_n, v_n, c_n, s
     ``visc_on_drift``, ``v_ind`` that of eq. 14) and their layout ``slots``; then the
     parameters: the ionisation ``law``, eq. (10) or (7) as ``form``, the ion viscosity
     (``alpha_s``, ``beta_s``, ``eps``), ``induction`` (:data:`_INDUCTION_CODES`), a ``free``
-    slab (bared ions) with ``extrapolate``-d boundary ``band``-s.
+    slab (bared ions) with ``extrapolate``-d boundary ``band``-s; then step 6's: the drift
+    interpolated to the neutrals by Neville polynomials through ``neville_points`` ions or
+    (``sph_drift``) by SPH, the neutrals' density ``rho_nn`` and their outputs (``rho_i_n``
+    .. ``heat_ad``), the ions' ``v_d`` and ``h_x`` extended (``vd_e``, ``hxi``) and work
+    arrays.
 
     Returns 0; the key of the solve in :data:`_SOLVES` that failed (its ``solve_it`` is -1
     where it did not converge); or :data:`_TOO_FEW_INTERIOR` where the boundary bands leave
@@ -353,6 +335,21 @@ def ion_rates(z_n, m_n_real, h_x_n, h_x_rate_n, zn, hxn, m_n, rho_n, v_n, c_n, s
         ambipolar.induction_kernel(zi, hinv_ii, vol_i, B_e, v_ind_e, lo_ii, hi_ii, first, last,
                                    correct, dbdt_e)
         collect_field(dbdt_e, dBdt, slots)
+    if not neutral_part:
+        return 0
+
+    # step 6: the drift at the neutrals, their ion density (eq. 4), the drag (eq. 11) and
+    # heating (eq. 28)
+    extend_field(v_d, vd_e, slots, VECTOR)
+    if sph_drift:
+        extend_field(h_x, hxi, slots, SCALAR)
+        ambipolar.volumes_and_inverse_h(m_i, rho_i_e, hxi, vol_i, hinv_xi)   # V = m / rho_i
+        pair_ranges(z_n, h_x_n, zi, hxi, lo_ni, hi_ni, right_reach_i, left_reach_i, False)
+        ambipolar.shepard_interpolate(z_n, h_x_n, 0, nn, zi, hinv_xi, vol_i, vd_e, lo_ni, hi_ni,
+                                      v_d_n)
+    else:
+        ambipolar.neville_interpolate(z_n, zi, vd_e, neville_points, v_d_n, neville_start)
+    ambipolar.drag_and_heating(gamma_ad, rho_nn, law, v_d_n, rho_i_n, a_drag, heat_ad)
     return 0
 
 
