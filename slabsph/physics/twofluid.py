@@ -254,25 +254,30 @@ def ion_rates(z_n, m_n_real, h_x_n, h_x_rate_n, zn, hxn, m_n, rho_n, v_n, c_n, s
     """
     ni, nn = z.shape[0], z_n.shape[0]
     first, last = slots[0], slots[0] + slots[1]
+    # (constants passed on are made run-time values, np.bool_(...), np.int64(...): a literal
+    # argument is typed as its value, and each value compiles a copy of the kernel, some
+    # 30 s of a cold start for number_density_h's and 13 s for drift_kernel's)
+    yes, no, zero = np.bool_(True), np.bool_(False), np.int64(0)
+    scalar, vector = np.int64(SCALAR), np.int64(VECTOR)
     # smoothing lengths (fixed neighbour number; h_ii is h itself without ghosts, else a
     # view of its buffer or a scratch array): ions among ions, ions among neutrals (from
     # guesses extrapolated over dt), neutrals among ions (likewise)
     if number_density_h(zi, zi, first, last, h_ii, eta, h_tol, h_max_iter, solve_n, solve_it,
-                        start_ii, True, no_rate, 0.0):
+                        start_ii, yes, no_rate, 0.0):
         return 1
     collect_field(h_ii, h, slots)
-    extend_field(h, h_ii, slots, SCALAR)
-    if number_density_h(z, zn, 0, ni, h_x, eta, h_tol, h_max_iter, solve_n[:ni], solve_it[:ni],
-                        start_in, False, h_x_rate, dt):
+    extend_field(h, h_ii, slots, scalar)
+    if number_density_h(z, zn, zero, ni, h_x, eta, h_tol, h_max_iter, solve_n[:ni],
+                        solve_it[:ni], start_in, no, h_x_rate, dt):
         return 2
-    if number_density_h(z_n, zi, 0, nn, h_x_n, eta, h_tol, h_max_iter, solve_n[:nn],
-                        solve_it[:nn], start_ni, False, h_x_rate_n, dt):
+    if number_density_h(z_n, zi, zero, nn, h_x_n, eta, h_tol, h_max_iter, solve_n[:nn],
+                        solve_it[:nn], start_ni, no, h_x_rate_n, dt):
         return 3
-    extend_field(h_x_n, hxn, slots_n, SCALAR)
+    extend_field(h_x_n, hxn, slots_n, scalar)
 
     # neutral quantities at the ions: eq. (3)'s density, Shepard-interpolated v and c
     ambipolar.volumes_and_inverse_h(m_n, rho_n, hxn, vol_n, hinv_xn)
-    ambipolar.neutrals_at_targets(z, h_x, 0, ni, zn, hxn, hinv_xn, m_n, vol_n, v_n, c_n,
+    ambipolar.neutrals_at_targets(z, h_x, zero, ni, zn, hxn, hinv_xn, m_n, vol_n, v_n, c_n,
                                   start_in, right_reach_n, left_reach_n, lo_in, hi_in, rho_n_i,
                                   v_n_i, c)
 
@@ -284,8 +289,8 @@ def ion_rates(z_n, m_n_real, h_x_n, h_x_rate_n, zn, hxn, m_n, rho_n, v_n, c_n, s
         n_lo, n_hi = mark_bared(z, z_n, bared)
     if extrapolate:
         h_max = arrays.largest((h,))
-        n_lo = max(n_lo, band_size(z, h, h_max, band, False))
-        n_hi = max(n_hi, band_size(z, h, h_max, band, True))
+        n_lo = max(n_lo, band_size(z, h, h_max, band, no))
+        n_hi = max(n_hi, band_size(z, h, h_max, band, yes))
 
     # ion density (eq. 4), masses (eq. 5) and field, summation density (eq. 6).
     # Each ion's volume is its SPH number-density volume V_a = 1 / sum_b W_ab = h_a / eta,
@@ -295,15 +300,15 @@ def ion_rates(z_n, m_n_real, h_x_n, h_x_rate_n, zn, hxn, m_n, rho_n, v_n, c_n, s
     # (Updating m by the ratio rho_i / sum_b m_b W_ab instead leaves odd-even mass modes
     # that the kernel sum cannot see, and B = phi rho_i / m then zigzags.)
     ambipolar.ion_masses_and_field(h, eta, rho_n_i, law, phi, field_from_flux, rho_i, m, B)
-    pair_ranges(zi, h_ii, zi, h_ii, lo_ii, hi_ii, right_reach_i, left_reach_i, True)
-    extend_field(m, m_i, slots, SCALAR)
+    pair_ranges(zi, h_ii, zi, h_ii, lo_ii, hi_ii, right_reach_i, left_reach_i, yes)
+    extend_field(m, m_i, slots, scalar)
     ambipolar.gather_sum(zi, h_ii, first, last, m_i, lo_ii, hi_ii, rho_sum_e)
     collect_field(rho_sum_e, rho_sum, slots)
 
     # drift velocity (eq. 10 / eq. 7), ion velocity (eq. 13), induction (eq. 14)
-    extend_field(rho_i, rho_i_e, slots, SCALAR)
-    extend_field(B, B_e, slots, SCALAR)
-    extend_field(c, c_e, slots, SCALAR)
+    extend_field(rho_i, rho_i_e, slots, scalar)
+    extend_field(B, B_e, slots, scalar)
+    extend_field(c, c_e, slots, scalar)
     ambipolar.volumes_and_inverse_h(m_i, rho_i_e, h_ii, vol_i, hinv_ii)
     # The ion viscosity acts on the ion velocities relative to the neutral flow (the drift;
     # viscosity_velocity = "drift") or on the full ion velocities of eq. 13 ("ion"). It
@@ -313,14 +318,14 @@ def ion_rates(z_n, m_n_real, h_x_n, h_x_rate_n, zn, hxn, m_n, rho_n, v_n, c_n, s
     # explicitly, is unstable once visc dominates the drag on the smallest scales (weak
     # coupling).
     ambipolar.drift_kernel(zi, h_ii, hinv_ii, vol_i, m_i, rho_i_e, B_e, zi, c_e, lo_ii, hi_ii,
-                           first, last, form, 0.0, 0.0, eps, correct, True, mag, visc, diag)
+                           first, last, form, 0.0, 0.0, eps, correct, yes, mag, visc, diag)
     ambipolar.magnetic_drift(mag[first:last], gamma_ad, rho_n_i, drag, v_d)
     if alpha_s > 0.0 or beta_s > 0.0:
         if not visc_on_drift:
             arrays.add_into(v_rel, v_n_i, v_d)
-        extend_field(v_rel, v_pred, slots, VECTOR)
+        extend_field(v_rel, v_pred, slots, vector)
         ambipolar.drift_kernel(zi, h_ii, hinv_ii, vol_i, m_i, rho_i_e, B_e, v_pred, c_e, lo_ii,
-                               hi_ii, first, last, form, alpha_s, beta_s, eps, correct, False,
+                               hi_ii, first, last, form, alpha_s, beta_s, eps, correct, no,
                                mag, visc, diag)
         # (the viscous pass leaves mag untouched)
         ambipolar.implicit_viscous_drift(mag[first:last], visc[first:last], diag[first:last],
@@ -331,7 +336,7 @@ def ion_rates(z_n, m_n_real, h_x_n, h_x_rate_n, zn, hxn, m_n, rho_n, v_n, c_n, s
         extrapolate_ion_bands(z_n, m_n_real, z, n_lo, n_hi, sigma_n, sigma_i, v_d)
     arrays.add_into(v, v_n_i, v_d)
     if induction > 0:
-        extend_field(v_ind, v_ind_e, slots, VECTOR)
+        extend_field(v_ind, v_ind_e, slots, vector)
         ambipolar.induction_kernel(zi, hinv_ii, vol_i, B_e, v_ind_e, lo_ii, hi_ii, first, last,
                                    correct, dbdt_e)
         collect_field(dbdt_e, dBdt, slots)
@@ -340,12 +345,12 @@ def ion_rates(z_n, m_n_real, h_x_n, h_x_rate_n, zn, hxn, m_n, rho_n, v_n, c_n, s
 
     # step 6: the drift at the neutrals, their ion density (eq. 4), the drag (eq. 11) and
     # heating (eq. 28)
-    extend_field(v_d, vd_e, slots, VECTOR)
+    extend_field(v_d, vd_e, slots, vector)
     if sph_drift:
-        extend_field(h_x, hxi, slots, SCALAR)
+        extend_field(h_x, hxi, slots, scalar)
         ambipolar.volumes_and_inverse_h(m_i, rho_i_e, hxi, vol_i, hinv_xi)   # V = m / rho_i
-        pair_ranges(z_n, h_x_n, zi, hxi, lo_ni, hi_ni, right_reach_i, left_reach_i, False)
-        ambipolar.shepard_interpolate(z_n, h_x_n, 0, nn, zi, hinv_xi, vol_i, vd_e, lo_ni, hi_ni,
+        pair_ranges(z_n, h_x_n, zi, hxi, lo_ni, hi_ni, right_reach_i, left_reach_i, no)
+        ambipolar.shepard_interpolate(z_n, h_x_n, zero, nn, zi, hinv_xi, vol_i, vd_e, lo_ni, hi_ni,
                                       v_d_n)
     else:
         ambipolar.neville_interpolate(z_n, zi, vd_e, neville_points, v_d_n, neville_start)
