@@ -1,7 +1,8 @@
 """The ghost slots filled from compiled code (:func:`slabsph.boundary.extend_field`,
 :func:`slabsph.boundary.collect_field`, used by :func:`slabsph.physics.twofluid.ion_rates`)
-against the Python layout's own :meth:`GhostLayout.extended` and :meth:`GhostLayout.collect`,
-for the three kinds of extended array :meth:`GhostLayout.output` hands out."""
+against the periodic and mirror images written out in NumPy (and the Python layout's
+:meth:`GhostLayout.extended` and :meth:`GhostLayout.collect`), for the three kinds of
+extended array :meth:`GhostLayout.output` hands out."""
 
 import numpy as np
 import pytest
@@ -12,6 +13,24 @@ from slabsph.boundary import POSITION, SCALAR, VECTOR, Boundary, collect_field, 
 
 def _layout(kind, z):
     return Boundary(kind, 0.0, 1.0).ghosts(z, 0.2)
+
+
+def _images(real, lay, kind, parity):
+    """The extended field written out from the definitions of the images: periodic copies
+    of the last and first particles shifted by -+L, or mirror images about the walls
+    (positions 2 z_wall - z, vectors reversed), in increasing z."""
+    nl, nr, length = lay.n_left, lay.n_right, 1.0
+    if kind == "periodic":
+        left, right = real[len(real) - nl:].copy(), real[:nr].copy()
+        if parity == POSITION:
+            left, right = left - length, right + length
+    else:
+        left, right = real[:nl][::-1].copy(), real[len(real) - nr:][::-1].copy()
+        if parity == POSITION:
+            left, right = 2.0 * 0.0 - left, 2.0 * 1.0 - right
+        elif parity == VECTOR:
+            left, right = -left, -right
+    return np.concatenate([left, real, right])
 
 
 def _particles(n, seed):
@@ -31,7 +50,9 @@ def test_extend_field_matches_the_layout(kind, parity, room):
     real = z if parity == POSITION else f
     lay = _layout(kind, z)
     assert not lay.is_identity, "the test needs ghosts on both sides"
-    want = lay.extended((real.copy(),), (parity,), (np.empty(lay.n_ext),))[0].copy()
+    want = _images(real, lay, kind, parity)
+    assert np.array_equal(lay.extended((real.copy(),), (parity,), (np.empty(lay.n_ext),))[0],
+                          want), "the reference disagrees with GhostLayout.extended"
     scratch = np.full(lay.n_ext, np.nan)                 # no padding: never a view
     ext = lay.output(real, scratch) if room == "padded view" else scratch
     assert (ext is scratch) == (room == "scratch"), "output() should give a view of the padding"
