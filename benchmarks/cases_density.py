@@ -133,7 +133,7 @@ def run_density(settings: Settings) -> list[dict]:
                              newton_iterations_mean=float(np.mean(nps.h_iter)), **s)
                 out.append(rec)
                 log(_line(rec))
-                del sim, nps
+                sim = nps = None  # free this N's fixture before the next one
             except Exception as exc:  # noqa: BLE001
                 out.append(failed("density", exc, n=n, threads=threads, variant="NeutralHydro.density"))
     numba.set_num_threads(max(settings.threads))

@@ -74,87 +74,66 @@ def _startup_cmd(outdir: Path) -> list[str]:
             "--set", f"output.times=[{SOD_T_END}]", "--output", str(outdir)]
 
 
-class _ColdStart:
-    """The first cold-cache run of the startup case, started ahead of the other cases (in
-    ``--quick``, where its compile is most of the wall time and the timings only need to
-    exist: it then shares the CPU with them, and says so)."""
-
-    def __init__(self):
-        self.tmp = Path(tempfile.mkdtemp(prefix="slabsph_startup_"))
-        cache = self.tmp / "numba_cache_0"
-        cache.mkdir()
-        self.outdir = self.tmp / "out_cold0"
-        self.t0 = time.perf_counter()
-        self.proc = _start(_startup_cmd(self.outdir), _env(NUMBA_CACHE_DIR=cache))
-
-    def result(self) -> tuple[float, int | None]:
-        done = _wait(self.proc)
-        wall = time.perf_counter() - self.t0
-        _check(done, "slabsph run")
-        return wall, _ev_steps(self.outdir)
-
-
-_ahead: list[_ColdStart] = []
-
-
-def start_startup_ahead() -> None:
-    """Start the startup case's first cold run now (:class:`_ColdStart`); :func:`run_startup`
-    collects it."""
-    if _STARTUP_CONFIG.exists() and not _ahead:
-        _ahead.append(_ColdStart())
-
-
 def run_startup(settings: Settings) -> list[dict]:
+    """Wall time of ``slabsph run`` on the tiny sod config, with a cold Numba cache (a fresh
+    cache directory per sample) and with a warm one (the first cold sample's directory).
+
+    ``--quick`` leaves the cold start out (its compile alone is about a minute on 2 cores,
+    the whole budget of ``--quick``) and times the warm start against the default cache,
+    after one untimed run that fills whatever that cache still lacks."""
     cfg = _STARTUP_CONFIG
     if not cfg.exists():
         return [skipped("startup", f"{cfg} is missing")]
-    ahead = _ahead.pop() if _ahead else None
-    tmp = ahead.tmp if ahead is not None else Path(tempfile.mkdtemp(prefix="slabsph_startup_"))
-    n_cold = 1 if settings.quick else 2
+    tmp = Path(tempfile.mkdtemp(prefix="slabsph_startup_"))
+    n_cold = 0 if settings.quick else 2
     n_warm = 1 if settings.quick else 3
     n_import = 1 if settings.quick else 3
     try:
-        def cli(cache: Path, tag: str):
+        def cli(env: dict, tag: str):
             outdir = tmp / f"out_{tag}"
-            wall, proc = _timed(_startup_cmd(outdir), _env(NUMBA_CACHE_DIR=cache))
+            wall, proc = _timed(_startup_cmd(outdir), env)
             _check(proc, "slabsph run")
             return wall, _ev_steps(outdir)
 
         cold, warm, steps = [], [], None
         for k in range(n_cold):
-            if k == 0 and ahead is not None:
-                wall, steps = ahead.result()
-            else:
-                cache = tmp / f"numba_cache_{k}"
-                cache.mkdir()
-                wall, steps = cli(cache, f"cold{k}")
+            cache = tmp / f"numba_cache_{k}"
+            cache.mkdir()
+            wall, steps = cli(_env(NUMBA_CACHE_DIR=cache), f"cold{k}")
             cold.append(wall)
-        for k in range(n_warm):  # same cache directory again: everything is cached now
-            wall, steps = cli(tmp / "numba_cache_0", f"warm{k}")
+        if n_cold:
+            warm_env = _env(NUMBA_CACHE_DIR=tmp / "numba_cache_0")  # everything is cached now
+        else:
+            warm_env = _env()
+            cli(warm_env, "fill")
+        for k in range(n_warm):
+            wall, steps = cli(warm_env, f"warm{k}")
             warm.append(wall)
         imports = []
         for _ in range(n_import):
-            wall, proc = _timed([sys.executable, "-c", "import slabsph, slabsph.cli"],
-                                _env(NUMBA_CACHE_DIR=tmp / "numba_cache_0"))
+            wall, proc = _timed([sys.executable, "-c", "import slabsph, slabsph.cli"], warm_env)
             _check(proc, "python -c 'import slabsph'")
             imports.append(wall)
-        cold_s, warm_s, import_s = statistics.median(cold), statistics.median(warm), statistics.median(imports)
+        warm_s, import_s = statistics.median(warm), statistics.median(imports)
         common = {"config": f"configs/sod.toml with n_neutral={SOD_N}, t_end={SOD_T_END}",
                   "run_steps": steps, "import_s": import_s}
-        if ahead is not None:
-            common["note"] = ("the cold run shared the CPU with the other cases (started ahead "
-                              "of them, as --quick does): its time is pessimistic")
-        recs = [
-            record("startup", SOD_N, 0, cold_s, 1, variant="cold Numba cache", samples_s=cold,
-                   compile_s=cold_s - warm_s, **common),
-            record("startup", SOD_N, 0, warm_s, 1, variant="warm Numba cache", samples_s=warm,
-                   warm_overhead_s=warm_s, warm_minus_import_s=warm_s - import_s, **common),
-        ]
+        warm_rec = record("startup", SOD_N, 0, warm_s, 1, variant="warm Numba cache", samples_s=warm,
+                          warm_overhead_s=warm_s, warm_minus_import_s=warm_s - import_s, **common)
+        if cold:
+            cold_s = statistics.median(cold)
+            recs = [record("startup", SOD_N, 0, cold_s, 1, variant="cold Numba cache", samples_s=cold,
+                           compile_s=cold_s - warm_s, **common), warm_rec]
+            summary = f"cold {cold_s:.2f} s, warm {warm_s:.2f} s: compile {cold_s - warm_s:.2f} s, "
+        else:
+            warm_rec["cache"] = "the default Numba cache, filled by one untimed run"
+            recs = [skipped("startup", "--quick: the cold-cache start (about a minute of compiling "
+                            "on 2 cores) is measured by the full run only", variant="cold Numba cache"),
+                    warm_rec]
+            summary = "cold skipped (--quick), "
         for r in recs:
             r["ns_per_particle_step"] = None  # a fixed cost, not a per-particle rate
             r["threads"] = _default_threads()
-        log(f"  startup       cold {cold_s:.2f} s, warm {warm_s:.2f} s (import alone {import_s:.2f} s): "
-            f"compile {cold_s - warm_s:.2f} s, warm overhead {warm_s:.2f} s")
+        log(f"  startup       {summary}warm overhead {warm_s:.2f} s (import alone {import_s:.2f} s)")
         return recs
     except Exception as exc:  # noqa: BLE001
         return [failed("startup", exc)]

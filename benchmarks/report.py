@@ -618,7 +618,7 @@ def _why_missing(recs) -> str:
 
 def _seed_targets(doc) -> list[dict]:
     parts = _seed_parts(doc)
-    run, failed_run, alf = parts["run"], parts["run_failed"], parts["alfven"]
+    run, failed_run = parts["run"], parts["run_failed"]
     recs = _records(doc, "seed_run")
     out = []
     text = f"seed run < {SEED_WALL_MAX:g} s"

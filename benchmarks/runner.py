@@ -234,11 +234,6 @@ def main(argv=None) -> int:
 
     results: list[dict] = []
     case_wall = {}
-    if args.quick and "startup" in cases:
-        # (the cold-cache compile is most of a quick run: it goes on while the others run)
-        from . import cases_process
-
-        cases_process.start_startup_ahead()
     for name in cases:
         log(f"[{name}]")
         t0 = time.perf_counter()

@@ -18,10 +18,10 @@ REPO = Path(__file__).resolve().parents[2]
 CASES = ("density", "hydro_step", "twofluid_step", "startup", "memory", "seed_run", "c_reference")
 RECORD_KEYS = ("case", "status", "n", "threads", "wall_s", "steps", "ns_per_particle_step", "pairs_per_s")
 MACHINE_KEYS = ("cpu_model", "cores", "python", "numpy", "numba", "git_revision")
-#: The suite's own budget for --quick is one minute. On 2 cores it takes some 50 s, 40 s of
-#: them the cold start of its startup case (compiling what a tiny sod run needs; a warm start
-#: is under 1.5 s). On an oversubscribed machine (load average above the core count at the
-#: start) the guard is relaxed to two minutes.
+#: The issue's budget for --quick is one minute. With the kernels in the Numba cache (as they
+#: are here, after the CLI tests) it takes some 12 s on 2 cores; it leaves out the cold-cache
+#: start, whose compile alone is about a minute. On an oversubscribed machine (load average
+#: above the core count at the start) the guard is relaxed to two minutes.
 QUICK_BUDGET_S = 60.0
 LOADED_BUDGET_S = 120.0
 
@@ -112,8 +112,11 @@ def test_case_contents(quick_results):
         # 1% jitter, eta = 1.2: each particle sees its 2 + 2 lattice neighbours
         if r.get("variant") == "density_h_kernel":
             assert 3.9 < r["pairs_per_particle"] < 4.1, r
-    start = {r["variant"]: r for r in ok if r["case"] == "startup"}
-    assert set(start) == {"cold Numba cache", "warm Numba cache"}
+    start = {r["variant"]: r for r in doc["results"] if r["case"] == "startup"}
+    assert set(start) == {"cold Numba cache", "warm Numba cache"}, set(start)
+    # --quick times the warm start only; the cold one is recorded as skipped, with its reason
+    assert start["cold Numba cache"]["status"] == "skipped", start["cold Numba cache"]
+    assert start["warm Numba cache"]["status"] == "ok", start["warm Numba cache"]
     assert start["warm Numba cache"]["warm_overhead_s"] > 0
     for r in (r for r in ok if r["case"] == "memory"):
         assert r["bytes_per_particle"] > 0, r
