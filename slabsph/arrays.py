@@ -215,3 +215,24 @@ def increase(out, b) -> None:
     for i in prange(out.shape[0]):
         out[i] += b[i]
 
+
+
+@njit(cache=True)
+def first_invalid(a, positive: bool) -> int:
+    """The index of the first element of ``a`` that is not finite (or, ``positive``, not
+    above zero), -1 if there is none. A counting pass first (``x - x == 0`` holds only for
+    finite ``x``; a select, so the loop vectorises), the search only where it finds one:
+    NumPy's ``np.any(~np.isfinite(a) | (a <= 0))`` makes three temporary arrays."""
+    n = a.shape[0]
+    bad = 0
+    for i in range(n):
+        x = a[np.uintp(i)]
+        ok = x - x == 0.0 and (x > 0.0 or not positive)
+        bad += 0 if ok else 1
+    if bad == 0:
+        return -1
+    for i in range(n):
+        x = a[i]
+        if not (x - x == 0.0 and (x > 0.0 or not positive)):
+            return i
+    return -1

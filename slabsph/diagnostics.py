@@ -33,50 +33,133 @@ def global_quantities(clock, ps, G: float = 0.0, boundary=None, p_ext: float = 0
     dissipated magnetic and kinetic energy); ``ebudget = etot + erad - ecr`` is conserved.
     ``adstages``: RKL2 stages of the last step's super-time-stepped ambipolar drift (0 when
     the drift is explicit; :class:`slabsph.Simulation` fills it in).
+
+    The sums and extrema of each species are one compiled pass (:func:`_neutral_totals`,
+    :func:`_ion_totals`): the run loop writes this row every step.
     """
-    ekin = float(np.sum(0.5 * ps.m * ps.v**2))
-    etherm = float(np.sum(ps.m * ps.u))
-    emag = float(np.sum(0.5 * ps.m * ps.B**2 / ps.rho))
+    (mass, momentum, ekin, etherm, emag, volume, eheatad, rhomax, vmax, alphamax,
+     hmin) = (float(x) for x in _neutral_totals(ps.m, ps.v, ps.u, ps.B, ps.rho, ps.alpha, ps.h,
+                                                ps.heat_ad))
     flux = ionmass = vdmax = 0.0
     if ions is not None:
-        vol = ions.m / ions.rho_i
-        emag = float(np.sum(0.5 * vol * ions.B**2))
-        flux = float(np.sum(vol * ions.B))             # sum_a m_a B_a / rho_i,a
-        ionmass = float(np.sum(ions.m))
-        vdmax = float(np.max(np.abs(ions.v_d)))
+        emag, flux, ionmass, vdmax = (float(x) for x in _ion_totals(ions.m, ions.rho_i, ions.B,
+                                                                   ions.v_d))
     epot = 0.0
     if G > 0.0:
         periodic = boundary is not None and boundary.periodic
         length = boundary.length if boundary is not None else 0.0
         epot = float(slab_potential_energy(ps.z, ps.m, G, periodic, length))
-    epext = float(p_ext * np.sum(ps.m / ps.rho)) if p_ext else 0.0
+    epext = p_ext * volume if p_ext else 0.0
     etot = ekin + etherm + emag + epot + epext
     return {
         "time": clock.t,
         "dt": clock.dt,
         "step": clock.step,
-        "mass": float(np.sum(ps.m)),
-        "momentum": float(np.sum(ps.m * ps.v)),
+        "mass": mass,
+        "momentum": momentum,
         "ekin": ekin,
         "etherm": etherm,
         "emag": emag,
         "epot": epot,
         "epext": epext,
         "etot": etot,
-        "rhomax": float(np.max(ps.rho)),
-        "vmax": float(np.max(np.abs(ps.v))),
-        "alphamax": float(np.max(ps.alpha)),
-        "hmin": float(np.min(ps.h)),
+        "rhomax": rhomax,
+        "vmax": vmax,
+        "alphamax": alphamax,
+        "hmin": hmin,
         "flux": flux,
         "ionmass": ionmass,
         "vdmax": vdmax,
-        "eheatad": float(np.sum(ps.m * ps.heat_ad)),
+        "eheatad": eheatad,
         "erad": clock.e_rad,
         "ecr": clock.e_cr,
         "ead": clock.e_ad,
         "ebudget": etot + clock.e_rad - clock.e_cr,
         "adstages": 0,
     }
+
+
+@njit(cache=True, inline="always")
+def _larger(best, x):
+    """``max(best, x)`` that keeps a NaN, as ``np.max`` does."""
+    return x if (x > best or x != x) else best
+
+
+@njit(cache=True, parallel=True)
+def _neutral_totals(m, v, u, B, rho, alpha, h, heat_ad):
+    """``(sum m, sum m v, sum m v^2/2, sum m u, sum m B^2/(2 rho), sum m/rho, sum m heat_ad,
+    max rho, max |v|, max alpha, min h)`` in one pass, by fixed chunks (the same on any
+    number of threads)."""
+    n = m.shape[0]
+    n_chunks = (n + _SUM_CHUNK - 1) // _SUM_CHUNK
+    part = np.empty((max(n_chunks, 1), 11))
+    for ch in prange(n_chunks):
+        s0 = s1 = s2 = s3 = s4 = s5 = s6 = 0.0
+        rmax = vmax = amax = -np.inf
+        hmin = np.inf
+        for i in range(ch * _SUM_CHUNK, min((ch + 1) * _SUM_CHUNK, n)):
+            mi = m[i]
+            vi = v[i]
+            s0 += mi
+            s1 += mi * vi
+            s2 += 0.5 * mi * vi * vi
+            s3 += mi * u[i]
+            s4 += 0.5 * mi * B[i] * B[i] / rho[i]
+            s5 += mi / rho[i]
+            s6 += mi * heat_ad[i]
+            rmax = _larger(rmax, rho[i])
+            vmax = _larger(vmax, abs(vi))
+            amax = _larger(amax, alpha[i])
+            hmin = -_larger(-hmin, -h[i])
+        part[ch, 0] = s0
+        part[ch, 1] = s1
+        part[ch, 2] = s2
+        part[ch, 3] = s3
+        part[ch, 4] = s4
+        part[ch, 5] = s5
+        part[ch, 6] = s6
+        part[ch, 7] = rmax
+        part[ch, 8] = vmax
+        part[ch, 9] = amax
+        part[ch, 10] = hmin
+    out = np.zeros(11)
+    out[7:10] = -np.inf
+    out[10] = np.inf
+    for ch in range(n_chunks):
+        for k in range(7):
+            out[k] += part[ch, k]
+        for k in range(7, 10):
+            out[k] = _larger(out[k], part[ch, k])
+        out[10] = -_larger(-out[10], -part[ch, 10])
+    return out
+
+
+@njit(cache=True, parallel=True)
+def _ion_totals(m, rho_i, B, v_d):
+    """``(sum (m/rho_i) B^2/2, sum (m/rho_i) B, sum m, max |v_d|)`` of the ions, one pass."""
+    n = m.shape[0]
+    n_chunks = (n + _SUM_CHUNK - 1) // _SUM_CHUNK
+    part = np.empty((max(n_chunks, 1), 4))
+    for ch in prange(n_chunks):
+        s0 = s1 = s2 = 0.0
+        vdmax = -np.inf
+        for i in range(ch * _SUM_CHUNK, min((ch + 1) * _SUM_CHUNK, n)):
+            vol = m[i] / rho_i[i]
+            s0 += 0.5 * vol * B[i] * B[i]
+            s1 += vol * B[i]
+            s2 += m[i]
+            vdmax = _larger(vdmax, abs(v_d[i]))
+        part[ch, 0] = s0
+        part[ch, 1] = s1
+        part[ch, 2] = s2
+        part[ch, 3] = vdmax
+    out = np.zeros(4)
+    out[3] = -np.inf
+    for ch in range(n_chunks):
+        for k in range(3):
+            out[k] += part[ch, k]
+        out[3] = _larger(out[3], part[ch, 3])
+    return out
 
 
 @njit(cache=True, parallel=True)

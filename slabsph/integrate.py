@@ -88,6 +88,32 @@ def ion_corrector(z, v, v_start, B, dBdt, dBdt_start, dt, with_field):
             B[a] += half * (dBdt[a] - dBdt_start[a])
 
 
+@njit(cache=True)
+def ions_from_drift_state(z, B, z0, y, slot, ids, with_field):
+    """The ions at the state ``y`` of a super-time-stepped drift, held in a fixed order
+    (``slot[id]`` is an ion's place in it; the ions themselves are re-sorted by position
+    as they move): ``z = z0 + y[:n]`` (``z0`` the positions at the start, in the fixed order)
+    and, ``with_field``, ``B = y[n:]``."""
+    n = z.shape[0]
+    for a in range(n):
+        k = slot[ids[a]]
+        z[a] = z0[k] + y[k]
+        if with_field:
+            B[a] = y[n + k]
+
+
+@njit(cache=True)
+def drift_state_rate(rate, v_d, dbdt, slot, ids, with_field):
+    """The rate of the drift state of :func:`ions_from_drift_state`, in its fixed order, from
+    the ions' drift velocities ``v_d`` (and, ``with_field``, field rates ``dbdt``)."""
+    n = v_d.shape[0]
+    for a in range(n):
+        k = slot[ids[a]]
+        rate[k] = v_d[a]
+        if with_field:
+            rate[n + k] = dbdt[a]
+
+
 @njit(cache=True, inline="always", fastmath=vecmath.CALLER_FASTMATH)
 def _close_chunk(i0, i1, scheme, kick, evolve_u, dt, inv_dt, have_history, switch, limits, v,
                  acc, v_half, u, dudt, u_half, alpha, divv, divv_old, h, c, mu_max, B, rho):

@@ -26,7 +26,8 @@ from .boundary import Boundary
 from .config import Config, load_config
 from .errors import SimulationError
 from .diagnostics import EV_COLUMNS, global_quantities, mass_weighted_sums
-from .integrate import INTEGRATORS, close_step, ion_corrector, ion_predictor
+from .integrate import (INTEGRATORS, close_step, drift_state_rate, ion_corrector, ion_predictor,
+                        ions_from_drift_state)
 from .kernels import SUPPORT
 from .physics.eos import EquationOfState
 from .physics.cooling import CoolingModel
@@ -123,6 +124,7 @@ class Simulation:
         self._have_history = self.clock.step > 0
         self._stop_reason = None
         self._powers = None
+        self._last_good = (None, None, None)   # the run loop's copy of the state before a step
 
     def _set_external_pressure(self, surface_pressure: float) -> None:
         """P_ext of the 'pressure' boundary: configured, or the initial surface value."""
@@ -308,16 +310,10 @@ class Simulation:
 
         def drift(y):
             # y (fixed order): displacement since the start of the super steps [, field]
-            k = slot[ions.ids]
-            ions.z[:] = z0[k] + y[:n][k]
-            if eq14:
-                ions.B[:] = y[n:][k]
+            ions_from_drift_state(ions.z, ions.B, z0, y, slot, ions.ids, eq14)
             v_d, dbdt = self.twofluid.drift_rate(ps, ions, layout)
-            k = slot[ions.ids]           # the ions were re-sorted
-            rate = np.empty_like(y)
-            rate[:n][k] = v_d
-            if eq14:
-                rate[n:][k] = dbdt
+            rate = np.empty_like(y)      # (the ions were re-sorted: their slots say where)
+            drift_state_rate(rate, v_d, ions.B if dbdt is None else dbdt, slot, ions.ids, eq14)
             return rate
 
         y = np.zeros(2 * n if eq14 else n)
@@ -325,10 +321,7 @@ class Simulation:
             y[n:] = ions.B
         for _ in range(cycles):
             y = sts.rkl2_step(y, drift, dt / cycles, stages)
-        k = slot[ions.ids]
-        ions.z[:] = z0[k] + y[:n][k]
-        if eq14:
-            ions.B[:] = y[n:][k]
+        ions_from_drift_state(ions.z, ions.B, z0, y, slot, ions.ids, eq14)
         self.ad_stages_total += cycles * stages
 
     def diagnostics(self) -> dict:
@@ -352,9 +345,8 @@ class Simulation:
         if not self.eos.isothermal:
             checks += [("internal energy", ps.u, True), ("du/dt", ps.dudt, False)]
         for name, arr, positive in checks:
-            bad = ~np.isfinite(arr) | ((arr <= 0.0) if positive else False)
-            if np.any(bad):
-                i = int(np.argmax(bad))
+            i = arrays.first_invalid(arr, positive)
+            if i >= 0:
                 raise SimulationError(
                     f"{name} of neutral id {int(ps.ids[i])} is {arr[i]!r} at z = {ps.z[i]:.6g} "
                     f"(step {self.clock.step}, t = {self.clock.t:.6g}); try a smaller "
@@ -362,9 +354,8 @@ class Simulation:
         if self.ions is not None:
             for name, arr in (("ion position", self.ions.z), ("ion field", self.ions.B),
                               ("ion drift", self.ions.v_d)):
-                bad = ~np.isfinite(arr)
-                if np.any(bad):
-                    i = int(np.argmax(bad))
+                i = arrays.first_invalid(arr, False)
+                if i >= 0:
                     raise SimulationError(f"{name} of ion id {int(self.ions.ids[i])} is {arr[i]!r} "
                                           f"(step {self.clock.step}, t = {self.clock.t:.6g})")
 
@@ -372,12 +363,16 @@ class Simulation:
     DIAGNOSTIC_COPY_LIMIT = 200_000
 
     def _copy_state(self):
-        """The state before a step (small runs only), for the diagnostic snapshot."""
+        """The state before a step (small runs only), for the diagnostic snapshot; copied
+        into the arrays of the previous step's copy (no allocation in the run loop)."""
         n = self.neutrals.n + (self.ions.n if self.ions is not None else 0)
         if n > self.DIAGNOSTIC_COPY_LIMIT:
             return None
-        return (self.neutrals.copy(), self.ions.copy() if self.ions is not None else None,
-                Clock(**vars(self.clock)))
+        neutrals, ions, _ = self._last_good
+        self._last_good = (self.neutrals.copy(into=neutrals),
+                           self.ions.copy(into=ions) if self.ions is not None else None,
+                           Clock(**vars(self.clock)))
+        return self._last_good
 
     def _write_diagnostic(self, outdir, state) -> Path:
         neutrals, ions, clock = state

@@ -81,11 +81,17 @@ class ParticleSet:
         if not in_order:
             self.permute(np.argsort(self.z, kind="stable"))
 
-    def copy(self) -> "ParticleSet":
-        new = type(self).__new__(type(self))
+    def copy(self, into: "ParticleSet | None" = None) -> "ParticleSet":
+        """A copy of every array; ``into`` (a set of the same type and size, say the copy of
+        the step before) is overwritten and returned instead of allocating a new set."""
+        if into is None or type(into) is not type(self) or into.n != self.n:
+            into = type(self).__new__(type(self))
+            for name in self.fields:
+                setattr(into, name, arrays.copy(getattr(self, name)))
+            return into
         for name in self.fields:
-            setattr(new, name, arrays.copy(getattr(self, name)))
-        return new
+            np.copyto(getattr(into, name), getattr(self, name))
+        return into
 
 
 class IonSet(ParticleSet):

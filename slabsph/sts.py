@@ -19,7 +19,7 @@ polynomial), so ``|R_s| <= 1`` for ``z = lambda dt`` in ``[-(s^2 + s - 2)/2, 0]`
 forward-Euler limit ``lambda dt_expl = -2`` the super step may be
 ``dt <= dt_expl (s^2 + s - 2) / 4`` long, and it is second-order accurate for any ``s``.
 
-Pure functions: no state beyond what they are given.
+Pure functions: no state beyond what they are given; one compiled pass per stage.
 """
 
 from __future__ import annotations
@@ -29,6 +29,7 @@ from functools import lru_cache
 from typing import Callable
 
 import numpy as np
+from numba import njit
 
 #: The fewest stages RKL2 has (w_1 = 4 / (s^2 + s - 2) needs s >= 2).
 MIN_STAGES = 2
@@ -104,18 +105,31 @@ def rkl2_step(y0: np.ndarray, rate: Callable[[np.ndarray], np.ndarray], dt: floa
     ``rate`` is called ``s`` times (once with ``y0`` unless ``rate0 = rate(y0)`` is given,
     then ``s - 1`` times), always with a fresh array it may keep; ``y0`` is not modified.
     """
-    c = rkl2_coefficients(s)
-    mu, nu, mu_t, gamma_t = c["mu"], c["nu"], c["mu_tilde"], c["gamma_tilde"]
-    y0 = np.asarray(y0, dtype=np.float64)
-    f0 = np.asarray(rate(y0.copy()) if rate0 is None else rate0, dtype=np.float64)
+    mu, nu, mu_t, gamma_t, _, _, _ = _coefficients(int(s))
+    y0 = np.ascontiguousarray(y0, dtype=np.float64)
+    shape = y0.shape
+    y0 = y0.reshape(-1)
+    f0 = np.ascontiguousarray(rate(y0.reshape(shape).copy()) if rate0 is None else rate0,
+                              dtype=np.float64).reshape(-1)
     y_older = y0
     y_old = y0 + mu_t[1] * dt * f0
     for j in range(2, s + 1):
-        f = rate(y_old.copy())
-        y_new = (mu[j] * y_old + nu[j] * y_older + (1.0 - mu[j] - nu[j]) * y0
-                 + mu_t[j] * dt * f + gamma_t[j] * dt * f0)
+        f = np.ascontiguousarray(rate(y_old.reshape(shape).copy()), dtype=np.float64).reshape(-1)
+        y_new = np.empty_like(y0)
+        _stage(float(mu[j]), float(nu[j]), float(1.0 - mu[j] - nu[j]), float(mu_t[j] * dt),
+               float(gamma_t[j] * dt), y_old, y_older, y0, f, f0, y_new)
         y_older, y_old = y_old, y_new
-    return y_old
+    return y_old.reshape(shape)
+
+
+@njit(cache=True)
+def _stage(mu, nu, keep, mu_dt, gamma_dt, y_old, y_older, y0, f, f0, out):
+    """``Y_j = mu_j Y_(j-1) + nu_j Y_(j-2) + (1 - mu_j - nu_j) Y_0 + mu~_j dt L(Y_(j-1))
+    + gamma~_j dt L(Y_0)`` in one pass (summed left to right, as the NumPy expression would
+    be: the same bits), where NumPy would make nine temporary arrays."""
+    for i in range(out.shape[0]):
+        out[i] = (mu * y_old[i] + nu * y_older[i] + keep * y0[i] + mu_dt * f[i]
+                  + gamma_dt * f0[i])
 
 
 def stability_polynomial(z, s: int):

@@ -19,6 +19,11 @@ these are diagnostics of the local slopes, as in the paper.
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
+
+from . import vecmath
+from .physics.cooling import cooling_law_at
+from .physics.ionisation import ion_density_log_slope_at
 
 CRITERIA = ("profile", "isothermal_local", "field_isobaric", "isochoric")
 
@@ -31,35 +36,95 @@ DATASET_NAMES = {
 }
 
 
-def _dlog_law_drho(law, rho):
-    """``d ln rho_i / d rho`` of the ionisation law (central difference in ln rho)."""
-    eps = 1e-6
-    up, down = law(rho * (1 + eps)), law(rho * (1 - eps))
-    return (np.log(up) - np.log(down)) / (2 * eps * rho)
+_LN10 = np.log(10.0)
+#: ``law`` argument of :func:`_criteria_kernel` without an ionisation law (never used).
+_NO_LAW = (0, 0.0, 0.0, 0.0, 0.0)
 
 
 def criterion_flags(z, rho, T, cooling, heat_ad, law, which=CRITERIA, undefined_slope=1e-3) -> dict:
-    """Flags of the requested criteria for z-sorted neutrals (pure: arrays in, arrays out)."""
-    lam = cooling.cooling(rho, T)
-    gam_ad = heat_ad if cooling.ad_heating else np.zeros_like(rho)
-    out = {}
-    if "profile" in which:
-        drho = np.gradient(rho, z)
-        dnet = np.gradient(lam - cooling.gamma_cr - gam_ad, z)
-        flags = np.where(dnet / np.where(drho == 0, 1.0, drho) > 0, 1, 0)
-        small = np.abs(drho) <= undefined_slope * np.max(np.abs(drho))
-        out["profile"] = np.where(small, -1, flags).astype(np.int8)
-    dlam_drho_T = lam * cooling.dlog_cooling_drho(rho, T)
-    dgad_drho_f = -gam_ad * (_dlog_law_drho(law, rho) + 2.0 / rho) if law is not None else 0.0 * rho
-    domega_drho_T = dlam_drho_T - dgad_drho_f
-    domega_dT_rho = cooling.beta(rho) * lam / T
-    if "isothermal_local" in which:
-        out["isothermal_local"] = (domega_drho_T > 0).astype(np.int8)
-    if "field_isobaric" in which:
-        out["field_isobaric"] = (domega_drho_T - T / rho * domega_dT_rho > 0).astype(np.int8)
-    if "isochoric" in which:
-        out["isochoric"] = (domega_dT_rho < 0).astype(np.int8)
-    return out
+    """Flags of the requested criteria for z-sorted neutrals (pure: arrays in, arrays out);
+    ``law`` is the :class:`slabsph.physics.ionisation.IonisationLaw` of the two-fluid runs
+    (None without ions: ``Gamma_AD`` is then taken at fixed rho_i). All four criteria are
+    one compiled call (:func:`_criteria_kernel`): the run loop asks for them every step."""
+    rho = np.ascontiguousarray(rho, dtype=np.float64)
+    z, heat_ad = (np.ascontiguousarray(a, dtype=np.float64) for a in (z, heat_ad))
+    T = np.full(rho.shape, T, dtype=np.float64) if np.ndim(T) == 0 else \
+        np.ascontiguousarray(T, dtype=np.float64)
+    out = np.empty((len(CRITERIA), rho.shape[0]), dtype=np.int8)
+    _criteria_kernel(z, rho, T, heat_ad, cooling.coefficients,
+                     float(cooling.gamma_cr), bool(cooling.ad_heating),
+                     law.params if law is not None else _NO_LAW, law is not None,
+                     float(undefined_slope), out)
+    return {c: out[k] for k, c in enumerate(CRITERIA) if c in which}
+
+
+@njit(cache=True, inline="always")
+def _gradient_weights(z, i):
+    """``(a, b, c)`` with ``df/dz(z_i) = a f_(i-1) + b f_i + c f_(i+1)`` as ``np.gradient(f, z)``
+    takes it: second order on the uneven grid inside (one division), first order at the two
+    ends (there ``a`` or ``c`` multiplies the sample itself: the caller clamps the indices)."""
+    n = z.shape[0]
+    if i == 0:
+        w = 1.0 / (z[1] - z[0])
+        return 0.0, -w, w
+    if i == n - 1:
+        w = 1.0 / (z[n - 1] - z[n - 2])
+        return -w, w, 0.0
+    dx1 = z[i] - z[i - 1]
+    dx2 = z[i + 1] - z[i]
+    inv = 1.0 / (dx1 * dx2 * (dx1 + dx2))
+    return -dx2 * dx2 * inv, (dx2 - dx1) * (dx1 + dx2) * inv, dx1 * dx1 * inv
+
+
+@njit(cache=True, fastmath=vecmath.CALLER_FASTMATH)
+def _criteria_kernel(z, rho, T, heat_ad, coefficients, gamma_cr, ad_heating, law, with_law,
+                     undefined_slope, out):
+    """The four flags of :data:`CRITERIA`, in that order, into the rows of ``out``.
+
+    Per particle, from eqs. 29-30 (``Lambda`` of :func:`cooling_law_at`, ``x = log10(rho /
+    rho_ref)``): ``d ln Lambda/d rho|_T = (ln10 (a1 + 2 a2 x) + ln(T/T_ref) (b1 + 2 b2 x)) /
+    (ln10 rho)``; ``d Gamma_AD/d rho|_f = -Gamma_AD (d ln rho_i/d rho + 2/rho)`` (the law's slope
+    from :func:`slabsph.physics.ionisation.ion_density_log_slope_at`); ``dOmega/dT|_rho =
+    beta Lambda / T``. The profile criterion takes the slopes along the slab
+    (:func:`_gradient_weights`) of ``rho`` and ``Omega``; it is undefined where ``|drho/dz| <=
+    undefined_slope max|drho/dz|``."""
+    a0, a1, a2, b0, b1, b2, rho_ref, T_ref = coefficients
+    n = rho.shape[0]
+    net = np.empty(n)
+    for i in range(n):
+        r = rho[i]
+        t = T[i]
+        inv_r = 1.0 / r
+        cool, beta, x, ln_t = cooling_law_at(r, t, a0, a1, a2, b0, b1, b2, rho_ref, T_ref)
+        gam_ad = heat_ad[i] if ad_heating else 0.0
+        net[i] = cool - gamma_cr - gam_ad
+        dlam_drho = cool * (a1 + 2.0 * a2 * x + ln_t * (b1 + 2.0 * b2 * x) / _LN10) * inv_r
+        dgad_drho = 0.0
+        if with_law:
+            dgad_drho = -gam_ad * (ion_density_log_slope_at(r, law) + 2.0 * inv_r)
+        domega_drho = dlam_drho - dgad_drho
+        domega_dT = beta * cool / t
+        out[1, i] = 1 if domega_drho > 0.0 else 0                          # isothermal_local
+        out[2, i] = 1 if domega_drho - t * inv_r * domega_dT > 0.0 else 0  # field_isobaric
+        out[3, i] = 1 if domega_dT < 0.0 else 0                            # isochoric
+    if n < 2:
+        out[0, :] = -1
+        return
+    drho = np.empty(n)
+    dnet = np.empty(n)
+    steepest = 0.0
+    for i in range(n):
+        a, b, c = _gradient_weights(z, i)
+        lo, hi = max(i - 1, 0), min(i + 1, n - 1)
+        drho[i] = a * rho[lo] + b * rho[i] + c * rho[hi]
+        dnet[i] = a * net[lo] + b * net[i] + c * net[hi]
+        steepest = max(steepest, abs(drho[i]))
+    for i in range(n):
+        d = drho[i]
+        if abs(d) <= undefined_slope * steepest:
+            out[0, i] = -1
+        else:
+            out[0, i] = 1 if dnet[i] * d > 0.0 else 0
 
 
 class SpaceTimeMap:
@@ -81,15 +146,11 @@ class SpaceTimeMap:
         if self.times and self.times[-1] == float(t):
             return
         self.times.append(float(t))
-        idx = np.clip(np.searchsorted(self.z_edges, z, side="right") - 1, 0, self.z_edges.size - 2)
-        nb = self.z_edges.size - 1
-        for c in self.criteria:
-            f = flags[c]
-            ok = f >= 0
-            count = np.bincount(idx[ok], minlength=nb).astype(float)
-            unstable = np.bincount(idx[ok], weights=(f[ok] == 1).astype(float), minlength=nb)
-            with np.errstate(invalid="ignore", divide="ignore"):
-                self.rows[c].append(np.where(count > 0, unstable / count, np.nan))
+        flags = np.stack([np.asarray(flags[c], dtype=np.int8) for c in self.criteria])
+        fractions = _binned_fractions(np.ascontiguousarray(z, dtype=np.float64), self.z_edges,
+                                      flags)
+        for k, c in enumerate(self.criteria):
+            self.rows[c].append(fractions[k])
 
     def arrays(self) -> dict:
         return {c: np.array(self.rows[c]) for c in self.criteria}
@@ -109,3 +170,27 @@ class SpaceTimeMap:
                 for c in tmap.criteria:
                     tmap.rows[c].append(previous["fractions"][c][k])
         return tmap
+
+
+@njit(cache=True)
+def _binned_fractions(z, edges, flags):
+    """Per criterion (row of ``flags``) and z bin (``edges``, increasing; particles beyond
+    them count in the end bins), the fraction of the particles with a defined flag (>= 0)
+    that are unstable (1), NaN where a bin has none."""
+    n_crit, n_bins = flags.shape[0], edges.shape[0] - 1
+    bins = np.searchsorted(edges, z, side="right") - 1
+    count = np.zeros((n_crit, n_bins))
+    unstable = np.zeros((n_crit, n_bins))
+    for i in range(z.shape[0]):
+        b = min(max(bins[i], 0), n_bins - 1)
+        for k in range(n_crit):
+            f = flags[k, i]
+            if f >= 0:
+                count[k, b] += 1.0
+                if f == 1:
+                    unstable[k, b] += 1.0
+    out = np.empty((n_crit, n_bins))
+    for k in range(n_crit):
+        for b in range(n_bins):
+            out[k, b] = unstable[k, b] / count[k, b] if count[k, b] > 0.0 else np.nan
+    return out

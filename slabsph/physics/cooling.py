@@ -67,27 +67,31 @@ class CoolingModel:
         """``Omega(rho, T)`` including the ambipolar heating if it is switched on."""
         return self.cooling(rho, T) - self.gamma_cr - (heat_ad if self.ad_heating else 0.0)
 
-    def beta(self, rho):
-        x = np.log10(rho / self.rho_ref)
-        return self.b0 + self.b1 * x + self.b2 * x * x
+    @property
+    def coefficients(self) -> tuple:
+        """``(a0, a1, a2, b0, b1, b2, rho_ref, T_ref)``, the arguments of
+        :func:`cooling_law_at` after ``rho, T``."""
+        return (self.a0, self.a1, self.a2, self.b0, self.b1, self.b2, self.rho_ref, self.T_ref)
 
-    def dlog_cooling_drho(self, rho, T):
-        """``d ln(Lambda (T/T_ref)^beta) / d rho`` at fixed T (analytic, from eqs. 29-30)."""
-        x = np.log10(rho / self.rho_ref)
-        return (_LN10 * (self.a1 + 2.0 * self.a2 * x)
-                + np.log(T / self.T_ref) * (self.b1 + 2.0 * self.b2 * x)) / (_LN10 * rho)
+
+@njit(cache=True, inline="always", fastmath=vecmath.CALLER_FASTMATH)
+def cooling_law_at(rho, T, a0, a1, a2, b0, b1, b2, rho_ref, T_ref):
+    """``(Lambda(rho) (T / T_ref)^beta(rho), beta(rho), x, ln(T / T_ref))`` at one ``rho, T``
+    (eqs. 29-30), with ``x = log10(rho / rho_ref)``."""
+    # as one exponential: ln Lambda + beta ln(T / T_ref), three transcendentals instead of
+    # five, and those of vecmath, which vectorise (17 -> 5 ns per particle)
+    x = vecmath.log10(rho / rho_ref)
+    beta = b0 + b1 * x + b2 * x * x
+    ln_t = vecmath.log(T / T_ref)
+    ln_cooling = _LN10 * (a0 + a1 * x + a2 * x * x) + beta * ln_t
+    return vecmath.exp(ln_cooling), beta, x, ln_t
 
 
 @njit(cache=True, inline="always", fastmath=vecmath.CALLER_FASTMATH)
 def _cooling_at(i, rho, T, a0, a1, a2, b0, b1, b2, rho_ref, T_ref, out, beta_out):
     """Particle ``i`` of :func:`cooling_kernel`; returns ``Lambda (T / T_ref)^beta``."""
-    # as one exponential: ln Lambda + beta ln(T / T_ref), three transcendentals instead of
-    # five, and those of vecmath, which vectorise (17 -> 5 ns per particle)
-    x = vecmath.log10(rho[i] / rho_ref)
-    beta = b0 + b1 * x + b2 * x * x
+    cool, beta, _, _ = cooling_law_at(rho[i], T[i], a0, a1, a2, b0, b1, b2, rho_ref, T_ref)
     beta_out[i] = beta
-    ln_cooling = _LN10 * (a0 + a1 * x + a2 * x * x) + beta * vecmath.log(T[i] / T_ref)
-    cool = vecmath.exp(ln_cooling)
     out[i] = cool
     return cool
 

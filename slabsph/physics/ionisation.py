@@ -61,6 +61,20 @@ def ion_density_at(rho, law):
     return C * rho ** nu
 
 
+@njit(cache=True, inline="always")
+def ion_density_log_slope_at(rho, law):
+    """``d ln rho_i / d rho`` of :func:`ion_density_at` at ``rho``: for eq. (4),
+    ``(1/2 - 5/2 q / (1 + q)) / rho`` with ``q = eps' / (rho^2 sqrt(rho))``; 0 for the
+    constant law, ``nu / rho`` for the power law."""
+    code, _, eps_prime, _, nu = law
+    if code == 0:
+        q = eps_prime / (rho * rho * np.sqrt(rho))
+        return (0.5 - 2.5 * q / (1.0 + q)) / rho
+    if code == 1:
+        return 0.0
+    return nu / rho
+
+
 @njit(cache=True, parallel=True)
 def ion_density(rho, law, out):
     """Fill ``out`` with :func:`ion_density_at` of every ``rho``."""

@@ -114,6 +114,15 @@ def test_sigkill_at_random_moments_leaves_complete_files_and_resume_finishes(tmp
 
     reference = tmp_path / "reference"
     assert _cli("run", SOD, "-o", str(reference), "-q", *KILLED).returncode == 0
+    # the moments are drawn around the start-up (imports, cached kernels, set-up, snapshot
+    # 0: 1.0-1.4 s on the CI machine), measured here, so that the kills fall before, during
+    # and just after the first snapshot a run writes, on a slower or faster machine alike; a
+    # run lives at most 0.25 s past it (about one snapshot interval), so that 20 runs do not
+    # finish the job (each resumes from the last complete snapshot)
+    t0 = time.perf_counter()
+    assert _cli("run", SOD, "-o", str(tmp_path / "startup"), "-q", *KILLED,
+                "--set", "run.t_end=0.0", "--set", "output.times=[0.0]").returncode == 0
+    startup = time.perf_counter() - t0
     out = tmp_path / "killed"
     rng = np.random.default_rng(2026)
     kills = 0
@@ -122,7 +131,7 @@ def test_sigkill_at_random_moments_leaves_complete_files_and_resume_finishes(tmp
         args = ["--resume", str(out)] if resumable else ["-o", str(out)]
         proc = subprocess.Popen([sys.executable, "-m", "slabsph.cli", "run", SOD, "-q", *KILLED, *args],
                                 cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-        time.sleep(float(rng.uniform(0.3, 1.3)))
+        time.sleep(float(rng.uniform(0.5 * startup, startup + 0.25)))
         if proc.poll() is None:
             proc.kill()
             kills += 1

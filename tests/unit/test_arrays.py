@@ -4,7 +4,7 @@ parallel chunks)."""
 import numpy as np
 import pytest
 
-from slabsph.arrays import _SCAN_CHUNK, WorkBuffers, is_sorted, largest
+from slabsph.arrays import _SCAN_CHUNK, WorkBuffers, first_invalid, is_sorted, largest
 
 
 @pytest.mark.parametrize("n", [0, 1, 2, 5000, 2 * _SCAN_CHUNK + 5])
@@ -29,6 +29,23 @@ def test_largest_matches_numpy_and_keeps_nan():
     assert largest((np.empty(0),)) == -np.inf
     negative = -np.abs(rng.normal(size=2 * _SCAN_CHUNK + 5)) - 1.0
     assert largest((negative,)) == np.max(negative), "the largest of negative numbers"
+
+
+@pytest.mark.parametrize("positive", [False, True])
+def test_first_invalid_finds_the_first_bad_element(positive):
+    rng = np.random.default_rng(2)
+    a = rng.uniform(0.5, 1.0, size=1000)
+    assert first_invalid(a, positive) == -1
+    for bad in (np.nan, np.inf, -np.inf, 0.0, -1e-300):
+        b = a.copy()
+        b[[700, 300]] = bad
+        want = int(np.argmax(~np.isfinite(b) | ((b <= 0.0) if positive else False)))
+        if not np.isfinite(bad) or positive:
+            assert want == 300
+        got = first_invalid(b, positive)
+        expected = want if (not np.isfinite(bad) or positive) else -1
+        assert got == expected, f"first_invalid of {bad} (positive={positive}): {got}, want {expected}"
+    assert first_invalid(np.empty(0), positive) == -1
 
 
 def test_padded_view_writes_only_the_padding():
