@@ -451,6 +451,7 @@ class EvWriter:
         up to ``resume_step`` (a restart continues it without duplicated rows)."""
         self.path = Path(path)
         self.columns = tuple(columns)
+        self._line = " ".join(["% .16e"] * len(self.columns)) + "\n"   # one row's format
         if len(self.columns) > 99:
             raise ValueError("the .ev layout numbers columns with two digits")
         labels = "]   [".join(f"{k + 1:02d}{name:>12}" for k, name in enumerate(self.columns))
@@ -473,7 +474,7 @@ class EvWriter:
         self._fh.flush()
 
     def write(self, row: dict) -> None:
-        self._fh.write(" ".join(f"{float(row[c]): .16e}" for c in self.columns) + "\n")
+        self._fh.write(self._line % tuple([float(row[c]) for c in self.columns]))
 
     def flush(self) -> None:
         self._fh.flush()
