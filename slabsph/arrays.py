@@ -216,7 +216,6 @@ def increase(out, b) -> None:
         out[i] += b[i]
 
 
-
 @njit(cache=True)
 def first_invalid(a, positive: bool) -> int:
     """The index of the first element of ``a`` that is not finite (or, ``positive``, not

@@ -44,7 +44,7 @@ _NO_LAW = (0, 0.0, 0.0, 0.0, 0.0)
 def criterion_flags(z, rho, T, cooling, heat_ad, law, which=CRITERIA, undefined_slope=1e-3) -> dict:
     """Flags of the requested criteria for z-sorted neutrals (pure: arrays in, arrays out);
     ``law`` is the :class:`slabsph.physics.ionisation.IonisationLaw` of the two-fluid runs
-    (None without ions: ``Gamma_AD`` is then taken at fixed rho_i). All four criteria are
+    (None without ions, where there is no ambipolar heating: its slope is then left out). All four criteria are
     one compiled call (:func:`_criteria_kernel`): the run loop asks for them every step."""
     rho = np.ascontiguousarray(rho, dtype=np.float64)
     z, heat_ad = (np.ascontiguousarray(a, dtype=np.float64) for a in (z, heat_ad))
