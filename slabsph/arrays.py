@@ -219,9 +219,9 @@ def increase(out, b) -> None:
 @njit(cache=True)
 def first_invalid(a, positive: bool) -> int:
     """The index of the first element of ``a`` that is not finite (or, ``positive``, not
-    above zero), -1 if there is none. A counting pass first (``x - x == 0`` holds only for
-    finite ``x``; a select, so the loop vectorises), the search only where it finds one:
-    NumPy's ``np.any(~np.isfinite(a) | (a <= 0))`` makes three temporary arrays."""
+    above zero), -1 if there is none. A counting pass without an early exit first (``x - x
+    == 0`` holds only for finite ``x``), the search only where it finds one: NumPy's
+    ``np.any(~np.isfinite(a) | (a <= 0))`` makes three temporary arrays."""
     n = a.shape[0]
     bad = 0
     for i in range(n):

@@ -39,11 +39,9 @@ def test_first_invalid_finds_the_first_bad_element(positive):
     for bad in (np.nan, np.inf, -np.inf, 0.0, -1e-300):
         b = a.copy()
         b[[700, 300]] = bad
-        want = int(np.argmax(~np.isfinite(b) | ((b <= 0.0) if positive else False)))
-        if not np.isfinite(bad) or positive:
-            assert want == 300
+        # non-finite values are always invalid, zero and negative ones only with ``positive``
+        expected = 300 if (not np.isfinite(bad) or positive) else -1
         got = first_invalid(b, positive)
-        expected = want if (not np.isfinite(bad) or positive) else -1
         assert got == expected, f"first_invalid of {bad} (positive={positive}): {got}, want {expected}"
     assert first_invalid(np.empty(0), positive) == -1
 
