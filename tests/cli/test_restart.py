@@ -102,9 +102,12 @@ def test_bad_files_are_one_line_errors(tmp_path, command):
     assert len(lines) == 1 and "Traceback" not in proc.stderr and str(bad) in lines[0], proc.stderr
 
 
-#: The kill test's run: outputs every 0.02 [t], a few seconds long.
-KILLED = ["--set", "particles.n_neutral=5400", "--set",
-          "output.times=[0.0,0.02,0.04,0.06,0.08,0.1,0.12,0.14,0.16,0.18,0.2]"]
+#: The kill test's run: 31 outputs, every 0.02 [t] to t = 0.6 (the waves reflect off the
+#: walls), some 5 s of steps after the start-up: long enough that 20 runs killed at most
+#: 0.3 s past their start-up do not finish it (they wrote 5-18 of the 31 in six trials).
+KILLED_OUTPUTS = 31
+KILLED = ["--set", "particles.n_neutral=5400", "--set", "run.t_end=0.6", "--set",
+          "output.times=[" + ",".join(f"{0.02 * k:.2f}" for k in range(KILLED_OUTPUTS)) + "]"]
 
 
 def test_sigkill_at_random_moments_leaves_complete_files_and_resume_finishes(tmp_path):
@@ -115,14 +118,18 @@ def test_sigkill_at_random_moments_leaves_complete_files_and_resume_finishes(tmp
     reference = tmp_path / "reference"
     assert _cli("run", SOD, "-o", str(reference), "-q", *KILLED).returncode == 0
     # the moments are drawn around the start-up (imports, cached kernels, set-up, snapshot
-    # 0: 1.0-1.4 s on the CI machine), measured here, so that the kills fall before, during
-    # and just after the first snapshot a run writes, on a slower or faster machine alike; a
-    # run lives at most 0.25 s past it (about one snapshot interval), so that 20 runs do not
-    # finish the job (each resumes from the last complete snapshot)
-    t0 = time.perf_counter()
-    assert _cli("run", SOD, "-o", str(tmp_path / "startup"), "-q", *KILLED,
-                "--set", "run.t_end=0.0", "--set", "output.times=[0.0]").returncode == 0
-    startup = time.perf_counter() - t0
+    # 0: 1.0-1.4 s on the CI machine), measured here (the fastest of three), so that the
+    # kills fall before, during and just after the first snapshot a run writes, on a slower
+    # or faster machine alike; a run lives at most 0.3 s past it (under two snapshot
+    # intervals), so that 20 runs do not finish the job (each resumes from the last complete
+    # snapshot)
+    startups = []
+    for k in range(3):
+        t0 = time.perf_counter()
+        assert _cli("run", SOD, "-o", str(tmp_path / f"startup{k}"), "-q", *KILLED,
+                    "--set", "run.t_end=0.0", "--set", "output.times=[0.0]").returncode == 0
+        startups.append(time.perf_counter() - t0)
+    startup = min(startups)
     out = tmp_path / "killed"
     rng = np.random.default_rng(2026)
     kills = 0
@@ -131,7 +138,7 @@ def test_sigkill_at_random_moments_leaves_complete_files_and_resume_finishes(tmp
         args = ["--resume", str(out)] if resumable else ["-o", str(out)]
         proc = subprocess.Popen([sys.executable, "-m", "slabsph.cli", "run", SOD, "-q", *KILLED, *args],
                                 cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-        time.sleep(float(rng.uniform(0.5 * startup, startup + 0.25)))
+        time.sleep(float(rng.uniform(0.5 * startup, startup + 0.3)))
         if proc.poll() is None:
             proc.kill()
             kills += 1
@@ -142,7 +149,7 @@ def test_sigkill_at_random_moments_leaves_complete_files_and_resume_finishes(tmp
     assert kills >= 15, f"only {kills} of 20 runs were still going when killed"
     final = _cli("run", SOD, "-q", *KILLED, "--resume", str(out))
     assert final.returncode == 0, final.stderr
-    for k in range(11):
+    for k in range(KILLED_OUTPUTS):
         _identical(reference / f"snapshot_{k:04d}.h5", out / f"snapshot_{k:04d}.h5")
     assert (reference / "timeseries.ev").read_text() == (out / "timeseries.ev").read_text()
 
