@@ -12,8 +12,10 @@ import pytest
 from tests.helpers.runs import CONFIGS, REPO
 
 SOD = str(CONFIGS / "sod.toml")
-#: A Sod run long enough (a few seconds) to be interrupted.
-LONG = ["--set", "particles.n_neutral=1800"]
+#: A Sod run long enough to be interrupted: some 2 s of steps after the start-up (with
+#: 1800 neutrals the steps took 0.37 s once the run loop got faster, and a stop 0.3 s after
+#: the first snapshot could come after the end).
+LONG = ["--set", "particles.n_neutral=5400"]
 
 
 def _cli(*args, **kw):
@@ -84,7 +86,7 @@ def test_unstable_setting_stops_with_the_guard_message(tmp_path):
 def test_info_and_dry_run(uninterrupted, tmp_path):
     proc = _cli("info", str(uninterrupted / "snapshot_0002.h5"))
     assert proc.returncode == 0
-    for word in ("slabsph", "git", "step", "1800 neutrals", "sod", "run.t_end"):
+    for word in ("slabsph", "git", "step", "5400 neutrals", "sod", "run.t_end"):
         assert word in proc.stdout, f"'{word}' missing from info:\n{proc.stdout}"
     dry = _cli("run", SOD, "-o", str(tmp_path / "never"), "--dry-run")
     assert dry.returncode == 0 and "first time step" in dry.stdout, dry.stdout + dry.stderr
