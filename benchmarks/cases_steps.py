@@ -159,6 +159,10 @@ def run_seed_run(settings: Settings) -> list[dict]:
     out = []
     tmp = tempfile.mkdtemp(prefix="slabsph_seed_")
     try:
+        # 0. untimed: compile whatever the step cases left out (the run loop's kernels, the
+        # super steps), so that the timed runs measure running, not compiling (the cold
+        # start is the startup case's)
+        warmup_s = {name: _warm_up(slabsph, threads, tmp, name) for name in ("sts", "explicit")}
         # 1. the run as configured (default time-step criteria), snapshots written
         cfg = slabsph.load_config(SEED_CONFIG, seed_overrides(None, threads, tmp + "/run"))
         default_criteria = cfg.timestep.criteria
@@ -175,11 +179,13 @@ def run_seed_run(settings: Settings) -> list[dict]:
                           ad_integrator=cfg.timestep.ad_integrator, ad_stages=summary.get("ad_stages"),
                           extrapolated=False, t_end=cfg.run.t_end, setup_s=setup_s,
                           mean_dt=cfg.run.t_end / max(summary["steps"], 1),
-                          snapshots=len(summary["snapshots"]))
+                          snapshots=len(summary["snapshots"]),
+                          warmup_s=warmup_s.get(cfg.timestep.ad_integrator),
+                          warmup_t_end=WARMUP_T_END)
             out.append(full)
             log(_line(full))
             if cfg.timestep.ad_integrator != "explicit":
-                out.append(_explicit_twin(slabsph, threads, tmp, full))
+                out.append(_explicit_twin(slabsph, threads, tmp, full, warmup_s["explicit"]))
                 log(_line(out[-1]))
         except Exception as exc:  # noqa: BLE001
             extra = {"variant": f"criteria={default_criteria}", "threads": threads,
@@ -207,7 +213,28 @@ def run_seed_run(settings: Settings) -> list[dict]:
     return out
 
 
-def _explicit_twin(slabsph, threads, tmp, sts_record) -> dict:
+#: Model time of the untimed warm-up runs of the seed config before its timed run (some 8
+#: steps with sts, 180 explicit: every kernel of the run loop, one snapshot and map row).
+WARMUP_T_END = 0.2
+
+
+def _warm_up(slabsph, threads, tmp, ad_integrator: str) -> float:
+    """Run the seed config with ``ad_integrator`` to :data:`WARMUP_T_END`, untimed by the
+    case, so that the kernels only its run uses are compiled (or loaded from the cache)
+    before the timed run: in a fresh checkout the first timed run took 9.7 s against 3.0 s
+    for the second. Returns the warm-up's wall time (compiling included), None if it
+    failed (the timed run then reports why)."""
+    overrides = seed_overrides(None, threads, tmp + f"/warmup_{ad_integrator}",
+                               t_end=WARMUP_T_END, ad_integrator=ad_integrator)
+    t0 = time.perf_counter()
+    try:
+        slabsph.Simulation(slabsph.load_config(SEED_CONFIG, overrides)).run()
+    except Exception:  # noqa: BLE001
+        return None
+    return time.perf_counter() - t0
+
+
+def _explicit_twin(slabsph, threads, tmp, sts_record, warmup_s=None) -> dict:
     """The same seed run with the drift inside the step (bound by the explicit AD limit),
     end to end: the reference of the super-time-stepping's step saving."""
     cfg = slabsph.load_config(SEED_CONFIG, seed_overrides(None, threads, tmp + "/explicit",
@@ -220,7 +247,7 @@ def _explicit_twin(slabsph, threads, tmp, sts_record) -> dict:
     rec = record("seed_run", sts_record["n"], threads, summary["wall_s"], steps,
                  variant=f"criteria={cfg.timestep.criteria}, ad_integrator=explicit",
                  ad_integrator="explicit", extrapolated=False, t_end=cfg.run.t_end,
-                 mean_dt=cfg.run.t_end / steps)
+                 mean_dt=cfg.run.t_end / steps, warmup_s=warmup_s, warmup_t_end=WARMUP_T_END)
     sts_record["ad_explicit_steps"] = steps
     sts_record["explicit_over_sts_steps"] = steps / sts_record["steps"]
     return rec

@@ -440,11 +440,15 @@ def _seed_table(recs, results=None) -> list[str]:
         steps = fmt_int(r.get("steps")) if s == "ok" else "-"
         if extrap and steps != "-":
             steps = f"≈ {steps}"
+        warm = fmt_s(r.get("warmup_s")) if _num(r.get("warmup_s")) is not None else "-"
         rows.append((r.get("variant", "-"), s, fmt_n(r.get("n")), r.get("threads", "-"), wall, steps,
-                     fmt_g(r.get("mean_dt"), 3), fmt_g(r.get("t_end"), 4)))
+                     fmt_g(r.get("mean_dt"), 3), fmt_g(r.get("t_end"), 4), warm))
     lines = (["`configs/seed_paper.toml` end to end, and (extrapolated) the step count and wall time "
-              "the paper's eq. (33) criteria (ion Alfvén speed) would need.", ""]
-             + _table(("variant", "status", "N", "threads", "wall s", "steps", "mean dt", "t_end"), rows) + [""])
+              "the paper's eq. (33) criteria (ion Alfvén speed) would need. Each timed run "
+              "follows an untimed warm-up of its integrator to t = 0.2 (warm-up s: its wall "
+              "time, with the compiling of the kernels the step cases did not use).", ""]
+             + _table(("variant", "status", "N", "threads", "wall s", "steps", "mean dt", "t_end",
+                       "warm-up s"), rows) + [""])
     parts = _seed_parts(results if results is not None else recs)
     run, alf = parts["run"], parts["alfven"]
     if alf is not None:
