@@ -138,15 +138,44 @@ class WorkBuffers:
 _SCAN_CHUNK = 8192
 
 
+#: :func:`balanced_chunks` makes chunk counts multiples of this: an equal share for 1, 2, 3,
+#: 4, 6, 8, 12 or 24 threads.
+_SHARES = 24
+
+
+@njit(cache=True, inline="always")
+def balanced_chunks(n, target):
+    """How many chunks of :func:`chunk_bounds` to cut ``n`` elements into: some ``target``
+    elements each, and a multiple of :data:`_SHARES` of them, so that the static schedule of
+    a ``prange`` over the chunks gives each of 1, 2, 3, 4, .. threads the same work. With
+    fixed chunks of 4096, N = 1e4 made three chunks, two of them one thread's, and N = 1e5
+    25, 13 of them one thread's. (The thread count itself, ``numba.get_num_threads()``,
+    would keep the kernel out of the cache.) The chunks depend on ``n`` alone, so results
+    do not depend on the thread count. Minima, maxima and counts do not depend on the
+    chunks either; fixed-order sums keep fixed chunks. (The closing pass's element-wise
+    updates, with fastmath, did change in the last bits with its chunks: Sod after 100
+    steps, 1e-16 relative.)"""
+    n_chunks = max((n + target - 1) // target, 1)
+    return (n_chunks + _SHARES - 1) // _SHARES * _SHARES
+
+
+@njit(cache=True, inline="always")
+def chunk_bounds(k, n_chunks, n):
+    """``[lo, hi)`` of chunk ``k`` of ``n_chunks`` over ``n`` elements: lengths that differ
+    by at most one."""
+    return k * n // n_chunks, (k + 1) * n // n_chunks
+
+
 @njit(cache=True, parallel=True)
 def is_sorted(z) -> bool:
     """Whether ``z`` is in non-decreasing order, by parallel chunks (NumPy's ``any(z[1:] <
     z[:-1])`` allocates, is serial and costs some 8 us at N = 5000)."""
     n = z.shape[0]
-    n_chunks = (n + _SCAN_CHUNK - 1) // _SCAN_CHUNK
-    descents = np.empty(max(n_chunks, 1), dtype=np.int64)   # (np.zeros and .sum() would be
-    for ch in prange(n_chunks):                              # parallel regions of their own)
-        descents[ch] = count_descents(z, max(ch * _SCAN_CHUNK, 1), min((ch + 1) * _SCAN_CHUNK, n))
+    n_chunks = balanced_chunks(n, _SCAN_CHUNK)
+    descents = np.empty(n_chunks, dtype=np.int64)   # (np.zeros and .sum() would be
+    for ch in prange(n_chunks):                     # parallel regions of their own)
+        lo, hi = chunk_bounds(ch, n_chunks, n)
+        descents[ch] = count_descents(z, max(lo, 1), hi)
     total = 0
     for ch in range(n_chunks):
         total += descents[ch]

@@ -25,7 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit, prange
 
-from .arrays import _SCAN_CHUNK, count_descents, padded_view, range_max
+from .arrays import _SCAN_CHUNK, balanced_chunks, chunk_bounds, count_descents, padded_view, range_max
 from .kernels import SUPPORT
 
 
@@ -68,10 +68,9 @@ def copy_real_slots(reals, offset, outs):
     arrays, in parallel chunks of contiguous (vectorised) copies."""
     n = reals[0].shape[0]
     n_fields = len(reals)
-    n_chunks = (n + _COPY_CHUNK - 1) // _COPY_CHUNK
+    n_chunks = balanced_chunks(n, _COPY_CHUNK)
     for ch in prange(n_chunks):
-        lo = ch * _COPY_CHUNK
-        hi = min(lo + _COPY_CHUNK, n)
+        lo, hi = chunk_bounds(ch, n_chunks, n)
         for f in range(n_fields):
             outs[f][offset + lo:offset + hi] = reals[f][lo:hi]
 
@@ -277,11 +276,11 @@ def _wrap_and_scan(z, periodic, zmin, zmax, supports):
     any lengths), in one parallel region: chunk ``k`` of ``z`` and the ``k``-th of as many
     chunks of each support array."""
     n = z.shape[0]
-    n_chunks = max((n + _SCAN_CHUNK - 1) // _SCAN_CHUNK, 1)
+    n_chunks = balanced_chunks(n, _SCAN_CHUNK)
     descents = np.empty(n_chunks, dtype=np.int64)
     widest = np.empty(n_chunks)
     for ch in prange(n_chunks):
-        lo, hi = ch * _SCAN_CHUNK, min((ch + 1) * _SCAN_CHUNK, n)
+        lo, hi = chunk_bounds(ch, n_chunks, n)
         if periodic and _count_outside(z, lo, hi, zmin, zmax) > 0:
             _wrap_range(z, lo, hi, zmin, zmax)   # (rare: a particle crossed the period)
         descents[ch] = count_descents(z, max(lo, 1), hi)
@@ -296,8 +295,9 @@ def _wrap_and_scan(z, periodic, zmin, zmax, supports):
         widest[ch] = best
     total = 0
     for ch in range(1, n_chunks):   # the first pair of each chunk, across its lower edge
-        i = ch * _SCAN_CHUNK
-        total += 1 if z[i] < z[i - 1] else 0
+        i = chunk_bounds(ch, n_chunks, n)[0]
+        if 0 < i < n:
+            total += 1 if z[i] < z[i - 1] else 0
     for ch in range(n_chunks):
         total += descents[ch]
     return total == 0, range_max(widest, 0, n_chunks)

@@ -26,6 +26,7 @@ import numpy as np
 from numba import njit, prange
 
 from . import vecmath
+from .arrays import balanced_chunks, chunk_bounds
 from .physics.hydro import switched_alpha
 from .timestep import (CHUNK, alfven_speed, keep_larger, limits_from_rates, neutral_rates,
                        smallest)
@@ -159,12 +160,11 @@ def _compile_close_step(scheme: int):
                    u_half, alpha, divv, divv_old, h, c, mu_max, B, rho):
         inv_dt = 1.0 / dt if dt > 0.0 else 0.0
         n = v.shape[0]
-        n_chunks = (n + CHUNK - 1) // CHUNK
-        cour = np.empty(max(n_chunks, 1))
-        accel = np.empty(max(n_chunks, 1))
+        n_chunks = balanced_chunks(n, CHUNK)
+        cour = np.empty(n_chunks)
+        accel = np.empty(n_chunks)
         for k in prange(n_chunks):
-            i0 = k * CHUNK
-            i1 = min(i0 + CHUNK, n)
+            i0, i1 = chunk_bounds(k, n_chunks, n)
             keys = _close_chunk(i0, i1, scheme, kick, evolve_u, dt, inv_dt, have_history,
                                 switch, limits, v, acc, v_half, u, dudt, u_half, alpha, divv,
                                 divv_old, h, c, mu_max, B, rho)

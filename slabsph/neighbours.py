@@ -22,6 +22,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
+from .arrays import balanced_chunks, chunk_bounds
 from .kernels import FASTMATH, NORM_1D, SUPPORT, m4_h_moments_masked, m4_h_terms
 
 
@@ -135,11 +136,12 @@ def supports_in_order(z, h) -> bool:
     :func:`support_reach`, and the sweeps read them from ``z`` and ``h`` instead of arrays of
     reaches (two streams fewer through memory). Parallel chunks of one vectorised pass."""
     n = z.shape[0]
-    n_chunks = (n + _SCAN_CHUNK - 1) // _SCAN_CHUNK
-    descents = np.empty(max(n_chunks, 1), dtype=np.int64)
+    n_chunks = balanced_chunks(n, _SCAN_CHUNK)
+    descents = np.empty(n_chunks, dtype=np.int64)
     for ch in prange(n_chunks):
         count = 0
-        for j in range(max(ch * _SCAN_CHUNK, 1), min((ch + 1) * _SCAN_CHUNK, n)):
+        lo, hi = chunk_bounds(ch, n_chunks, n)
+        for j in range(max(lo, 1), hi):
             ju = np.uintp(j)
             count += _ends_descend(z, h, ju, z[ju] + SUPPORT * h[ju], z[ju] - SUPPORT * h[ju])
         descents[ch] = count
@@ -224,10 +226,10 @@ def _carries_change(right_reach, left_reach, from_left, from_right, n):
     """Whether the extrema carried into some chunk of :func:`support_reach` change any of its
     reaches (:func:`_raise_prefix`, :func:`_lower_suffix`: only if they pass the reach at
     the chunk's near end)."""
-    for ch in range(from_left.shape[0]):
-        lo = ch * _SCAN_CHUNK
-        hi = min(lo + _SCAN_CHUNK, n)
-        if right_reach[lo] < from_left[ch] or left_reach[hi - 1] > from_right[ch]:
+    n_chunks = from_left.shape[0]
+    for ch in range(n_chunks):
+        lo, hi = chunk_bounds(ch, n_chunks, n)
+        if hi > lo and (right_reach[lo] < from_left[ch] or left_reach[hi - 1] > from_right[ch]):
             return True
     return False
 
@@ -245,30 +247,34 @@ def support_reach(z, h, right_reach, left_reach):
     change anything, if they change anything anywhere (maxima and minima are exact, so the
     result is that of one serial scan)."""
     n = z.shape[0]
-    n_chunks = (n + _SCAN_CHUNK - 1) // _SCAN_CHUNK
+    n_chunks = balanced_chunks(n, _SCAN_CHUNK)
     for ch in prange(n_chunks):
-        lo = ch * _SCAN_CHUNK
-        _chunk_reaches(z, h, lo, min(lo + _SCAN_CHUNK, n), right_reach, left_reach)
+        lo, hi = chunk_bounds(ch, n_chunks, n)
+        _chunk_reaches(z, h, lo, hi, right_reach, left_reach)
     from_left = np.empty(n_chunks)
     from_right = np.empty(n_chunks)
     run = -np.inf
     for ch in range(n_chunks):
         from_left[ch] = run
-        run = max(run, right_reach[min((ch + 1) * _SCAN_CHUNK, n) - 1])
+        lo, hi = chunk_bounds(ch, n_chunks, n)
+        if hi > lo:
+            run = max(run, right_reach[hi - 1])
     run = np.inf
     for ch in range(n_chunks - 1, -1, -1):
         from_right[ch] = run
-        run = min(run, left_reach[ch * _SCAN_CHUNK])
+        lo, hi = chunk_bounds(ch, n_chunks, n)
+        if hi > lo:
+            run = min(run, left_reach[lo])
     if not _carries_change(right_reach, left_reach, from_left, from_right, n):
         return                     # (as where the supports' ends are in order: no second region)
     for ch in prange(n_chunks):
         # Within a chunk both reaches are non-decreasing, so the carried extrema replace a
         # prefix of right_reach and a suffix of left_reach: those of the particles that
         # reach less far than a neighbouring chunk's do, usually a few
-        lo = ch * _SCAN_CHUNK
-        hi = min(lo + _SCAN_CHUNK, n)
-        _raise_prefix(right_reach, lo, hi, from_left[ch])
-        _lower_suffix(left_reach, lo, hi, from_right[ch])
+        lo, hi = chunk_bounds(ch, n_chunks, n)
+        if hi > lo:
+            _raise_prefix(right_reach, lo, hi, from_left[ch])
+            _lower_suffix(left_reach, lo, hi, from_right[ch])
 
 
 @njit(cache=True)

@@ -14,11 +14,13 @@ import numpy as np
 from numba import njit, prange
 
 from . import vecmath
+from .arrays import balanced_chunks, chunk_bounds
 
 _TINY = 1e-300
 
 
-#: Particles per parallel chunk of the time-step minima.
+#: Particles per parallel chunk of the time-step minima, at most (the chunks are equal
+#: shares for the threads: :func:`slabsph.arrays.balanced_chunks`).
 CHUNK = 4096
 
 
@@ -78,13 +80,14 @@ def _neutral_limits(paper, h, v, c, acc, alpha, beta_over_alpha, mu_max, B, rho,
     """``(min h / signal, min h / |a|)`` over the particles (chunked parallel maxima of
     :func:`neutral_rates`, with the Alfven speed of ``B, rho`` ``with_alfven``)."""
     n = h.shape[0]
-    n_chunks = (n + CHUNK - 1) // CHUNK
-    cour = np.empty(max(n_chunks, 1))       # (np.full and .min() would be parallel regions
-    accel = np.empty(max(n_chunks, 1))      # of their own: explicit loops, see smallest)
+    n_chunks = balanced_chunks(n, CHUNK)
+    cour = np.empty(n_chunks)       # (np.full and .min() would be parallel regions
+    accel = np.empty(n_chunks)      # of their own: explicit loops, see smallest)
     for k in prange(n_chunks):
         rate_c = vecmath.order_key(0.0)
         rate_a = rate_c
-        for i_ in range(k * CHUNK, min((k + 1) * CHUNK, n)):
+        lo, hi = chunk_bounds(k, n_chunks, n)
+        for i_ in range(lo, hi):
             i = np.uintp(i_)       # unsigned: no wrap-around test, so the loop vectorises
             v_a = alfven_speed(B[i], rho[i]) if with_alfven else 0.0
             r_c, r_a = neutral_rates(paper, 1.0 / h[i], v[i], c[i], acc[i], alpha[i],
@@ -117,13 +120,14 @@ def _ion_limits(paper, h, h_x, B, rho_i, rho_n, c, v, gamma_ad):
     """``(min h / signal, min h^2 / eta_AD)`` over the ions (chunked parallel minima), with
     ``h = min(h, h_x)`` in the first; see :func:`ion_timestep`."""
     n = h.shape[0]
-    n_chunks = (n + CHUNK - 1) // CHUNK
-    signal = np.empty(max(n_chunks, 1))
-    diffusion = np.empty(max(n_chunks, 1))
+    n_chunks = balanced_chunks(n, CHUNK)
+    signal = np.empty(n_chunks)
+    diffusion = np.empty(n_chunks)
     for k in prange(n_chunks):
         best_s = vecmath.order_key(np.inf)
         best_d = best_s
-        for a_ in range(k * CHUNK, min((k + 1) * CHUNK, n)):
+        lo, hi = chunk_bounds(k, n_chunks, n)
+        for a_ in range(lo, hi):
             a = np.uintp(a_)       # unsigned: no wrap-around test, so the loop vectorises
             hh = min(h[a], h_x[a])
             if paper:
@@ -170,11 +174,12 @@ def _cooling_limit(u, cool, heat_cr, heat_ad, ad_heating, beta):
     """``min u / max(|Omega|, |beta Lambda|)`` (chunked parallel minimum); see
     :func:`cooling_timestep`."""
     n = u.shape[0]
-    n_chunks = (n + CHUNK - 1) // CHUNK
-    best = np.empty(max(n_chunks, 1))
+    n_chunks = balanced_chunks(n, CHUNK)
+    best = np.empty(n_chunks)
     for k in prange(n_chunks):
         b = vecmath.order_key(np.inf)
-        for i_ in range(k * CHUNK, min((k + 1) * CHUNK, n)):
+        lo, hi = chunk_bounds(k, n_chunks, n)
+        for i_ in range(lo, hi):
             i = np.uintp(i_)       # unsigned: no wrap-around test, so the loop vectorises
             net = cool[i] - heat_cr[i]
             if ad_heating:

@@ -4,7 +4,8 @@ parallel chunks)."""
 import numpy as np
 import pytest
 
-from slabsph.arrays import _SCAN_CHUNK, WorkBuffers, first_invalid, is_sorted, largest
+from slabsph.arrays import (_SCAN_CHUNK, WorkBuffers, balanced_chunks, chunk_bounds, first_invalid,
+                            is_sorted, largest)
 
 
 @pytest.mark.parametrize("n", [0, 1, 2, 5000, 2 * _SCAN_CHUNK + 5])
@@ -16,6 +17,25 @@ def test_is_sorted_matches_numpy(n):
         z[n // 2], z[n // 2 - 1] = z[n // 2 - 1], z[n // 2]     # one descent in the middle
         want = bool(np.all(z[1:] >= z[:-1]))
         assert is_sorted(z) == want, f"is_sorted says {is_sorted(z)}, NumPy {want}"
+
+
+@pytest.mark.parametrize("n", [0, 1, 5, 100, 10_000, 100_000, 1_000_007])
+def test_balanced_chunks_cover_the_elements_in_equal_shares(n):
+    """The chunks tile [0, n) in order without overlap, none is much longer than the target,
+    and the static schedule of 1, 2, 3 or 4 threads (contiguous runs of n_chunks / threads
+    chunks) gives no thread more than a few elements more than another."""
+    target = 4096
+    n_chunks = balanced_chunks(n, target)
+    assert n_chunks % 24 == 0, n_chunks
+    bounds = [chunk_bounds(k, n_chunks, n) for k in range(n_chunks)]
+    assert bounds[0][0] == 0 and bounds[-1][1] == n, (bounds[0], bounds[-1])
+    assert all(a[1] == b[0] for a, b in zip(bounds, bounds[1:]))
+    longest = max(hi - lo for lo, hi in bounds)
+    assert longest <= target, longest
+    for threads in (1, 2, 3, 4):
+        per = n_chunks // threads
+        shares = [bounds[(t + 1) * per - 1][1] - bounds[t * per][0] for t in range(threads)]
+        assert max(shares) - min(shares) <= 1, (threads, shares)
 
 
 def test_largest_matches_numpy_and_keeps_nan():
