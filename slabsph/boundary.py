@@ -25,7 +25,8 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit, prange
 
-from .arrays import _SCAN_CHUNK, balanced_chunks, chunk_bounds, count_descents, padded_view, range_max
+from .arrays import (_SCAN_CHUNK, balanced_chunks, chunk_bounds, count_descents, padded_view,
+                     range_max)
 from .kernels import SUPPORT
 
 
@@ -274,7 +275,10 @@ def _wrap_and_scan(z, periodic, zmin, zmax, supports):
     """:func:`_wrap_range` (if ``periodic``), :func:`slabsph.arrays.is_sorted` of the
     wrapped ``z`` and :func:`slabsph.arrays.largest` of the tuple of arrays ``supports`` (of
     any lengths), in one parallel region: chunk ``k`` of ``z`` and the ``k``-th of as many
-    chunks of each support array."""
+    chunks of each support array. A chunk counts the descents within itself; the pair
+    across each chunk's lower edge is compared after the region, once every chunk is
+    wrapped (inside it, the element before the edge may be another thread's, not yet
+    wrapped)."""
     n = z.shape[0]
     n_chunks = balanced_chunks(n, _SCAN_CHUNK)
     descents = np.empty(n_chunks, dtype=np.int64)
@@ -283,12 +287,12 @@ def _wrap_and_scan(z, periodic, zmin, zmax, supports):
         lo, hi = chunk_bounds(ch, n_chunks, n)
         if periodic and _count_outside(z, lo, hi, zmin, zmax) > 0:
             _wrap_range(z, lo, hi, zmin, zmax)   # (rare: a particle crossed the period)
-        descents[ch] = count_descents(z, max(lo, 1), hi)
+        descents[ch] = count_descents(z, lo + 1, hi)
         best = -np.inf
         for k in range(len(supports)):
             a = supports[k]
-            size = (a.shape[0] + n_chunks - 1) // n_chunks
-            top = range_max(a, ch * size, min((ch + 1) * size, a.shape[0]))
+            a_lo, a_hi = chunk_bounds(ch, n_chunks, a.shape[0])
+            top = range_max(a, a_lo, a_hi)
             best = top if top != top else max(best, top)     # (a NaN is kept)
             if best != best:
                 break

@@ -4,7 +4,7 @@ separate NumPy operations it replaces: periodic wrap, sortedness and the largest
 import numpy as np
 import pytest
 
-from slabsph.arrays import _SCAN_CHUNK
+from slabsph.arrays import _SCAN_CHUNK, balanced_chunks, chunk_bounds
 from slabsph.boundary import Boundary
 
 
@@ -29,15 +29,18 @@ def test_wrap_and_scan_matches_the_separate_operations(n):
     assert widest == want, f"largest support {widest} != {want}"
 
 
-def test_wrap_and_scan_finds_a_descent_at_a_chunk_edge_and_keeps_nan():
+@pytest.mark.parametrize("edge", [1, "half"])
+def test_wrap_and_scan_finds_a_descent_at_a_chunk_edge_and_keeps_nan(edge):
     n = 2 * _SCAN_CHUNK + 5
     z = np.linspace(0.0, 1.0, n, endpoint=False)
     bnd = Boundary("periodic", 0.0, 1.0)
     assert bnd.wrap_and_scan(z, (z,))[0], "a sorted array is sorted"
-    k = _SCAN_CHUNK                                   # the first element of the second chunk
+    # the first element of the second chunk, or of the second thread's first (2 threads)
+    n_chunks = balanced_chunks(n, _SCAN_CHUNK)
+    k = chunk_bounds(1 if edge == 1 else n_chunks // 2, n_chunks, n)[0]
     z[k], z[k - 1] = z[k - 1], z[k]
     in_order, _ = bnd.wrap_and_scan(z, (z,))
-    assert not in_order, "a descent across the edge between two chunks was missed"
+    assert not in_order, f"a descent across the edge before element {k} was missed"
     h = np.ones(n)
     h[_SCAN_CHUNK + 3] = np.nan
     assert np.isnan(bnd.wrap_and_scan(z, (h,))[1]), "a NaN support must propagate"
