@@ -159,12 +159,13 @@ def run_seed_run(settings: Settings) -> list[dict]:
     out = []
     tmp = tempfile.mkdtemp(prefix="slabsph_seed_")
     try:
-        # 0. untimed: compile whatever the step cases left out (the run loop's kernels, the
-        # super steps), so that the timed runs measure running, not compiling (the cold
-        # start is the startup case's)
-        warmup_s = {name: _warm_up(slabsph, threads, tmp, name) for name in ("sts", "explicit")}
         # 1. the run as configured (default time-step criteria), snapshots written
         cfg = slabsph.load_config(SEED_CONFIG, seed_overrides(None, threads, tmp + "/run"))
+        # (first, untimed: compile whatever the step cases left out, the run loop's kernels
+        # and the super steps, for this run and its explicit twin, so that the timed runs
+        # measure running, not compiling; the cold start is the startup case's)
+        warmup_s = {name: _warm_up(slabsph, threads, tmp, name)
+                    for name in dict.fromkeys((cfg.timestep.ad_integrator, "explicit"))}
         default_criteria = cfg.timestep.criteria
         full = None
         sim = None

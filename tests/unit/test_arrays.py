@@ -21,9 +21,9 @@ def test_is_sorted_matches_numpy(n):
 
 @pytest.mark.parametrize("n", [0, 1, 5, 100, 10_000, 100_000, 1_000_007])
 def test_balanced_chunks_cover_the_elements_in_equal_shares(n):
-    """The chunks tile [0, n) in order without overlap, none is much longer than the target,
-    and the static schedule of 1, 2, 3 or 4 threads (contiguous runs of n_chunks / threads
-    chunks) gives no thread more than a few elements more than another."""
+    """The chunks tile [0, n) in order without overlap, none is longer than the target, and
+    the static schedule of 1, 2, 3 or 4 threads (contiguous runs of n_chunks / threads
+    chunks) gives no thread more than one element more than another."""
     target = 4096
     n_chunks = balanced_chunks(n, target)
     assert n_chunks % 24 == 0, n_chunks
