@@ -115,7 +115,7 @@ def drift_state_rate(rate, v_d, dbdt, slot, ids, with_field):
             rate[n + k] = dbdt[a]
 
 
-@njit(cache=True, inline="always", fastmath=vecmath.CALLER_FASTMATH)
+@njit(cache=True, inline="always", fastmath=vecmath.CALLER_FASTMATH_NO_FMA)
 def _close_chunk(i0, i1, scheme, kick, evolve_u, dt, inv_dt, have_history, switch, limits, v,
                  acc, v_half, u, dudt, u_half, alpha, divv, divv_old, h, c, mu_max, B, rho):
     """The closing pass over the particles ``[i0, i1)``: the order keys of their largest
@@ -153,9 +153,11 @@ def _compile_close_step(scheme: int):
     the two time-step minima. The scheme is a constant of the compiled loop: where it is
     not, the vectorised loop evaluates both schemes' branches (each with an ``exp``) for
     every particle. One function per scheme, so that a run compiles only its own (each
-    copy costs seconds of a cold start)."""
+    copy costs seconds of a cold start). No FMA contraction
+    (:data:`slabsph.vecmath.CALLER_FASTMATH_NO_FMA`): compiled and cached code then agree,
+    for some 1.5 ns per particle of its 9-10 (N = 1e5, 1 thread)."""
 
-    @njit(cache=True, parallel=True, fastmath=vecmath.CALLER_FASTMATH)
+    @njit(cache=True, parallel=True, fastmath=vecmath.CALLER_FASTMATH_NO_FMA)
     def close_pass(kick, evolve_u, dt, have_history, switch, limits, v, acc, v_half, u, dudt,
                    u_half, alpha, divv, divv_old, h, c, mu_max, B, rho):
         inv_dt = 1.0 / dt if dt > 0.0 else 0.0

@@ -21,6 +21,11 @@ NORM_1D = 2.0 / 3.0
 #: LLVM fast-math flags of the hot pair loops: reassociation and contraction (FMA) only.
 #: No ``nnan``/``ninf``, so that NaN and infinity still propagate to the state checks.
 FASTMATH = {"reassoc", "contract", "nsz", "arcp"}
+#: :data:`FASTMATH` without FMA contraction, for loops that must give the same bits whether
+#: their kernel was compiled in the running process or loaded from Numba's cache (a restart
+#: does the latter): with contraction allowed, the force walks did not (the accelerations of
+#: ``configs/sod.toml`` after the first evaluation, 1.4e-14 apart).
+FASTMATH_NO_FMA = FASTMATH - {"contract"}
 
 
 @njit(cache=True, inline="always")

@@ -32,6 +32,10 @@ from numba.extending import intrinsic
 #: them. Not ``reassoc`` (nor the project's FASTMATH, which has it): reassociation may fold the
 #: Cody-Waite reduction into one product with ``ln 2`` (214 ulp near the overflow).
 CALLER_FASTMATH = {"contract", "arcp"}
+#: :data:`CALLER_FASTMATH` without FMA contraction, for loops that must give the same bits
+#: compiled in the running process and loaded from Numba's cache: with contraction the
+#: closing pass did not (``configs/sod.toml``, the time step after 5 steps).
+CALLER_FASTMATH_NO_FMA = CALLER_FASTMATH - {"contract"}
 
 _LN2_HI = 6.93147180369123816490e-01      # ln 2 split so that k ln2_hi is exact for |k| < 2^11
 _LN2_LO = 1.90821492927058770002e-10

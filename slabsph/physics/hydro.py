@@ -16,7 +16,8 @@ neighbours one by one. The two parallel sweeps are compiled without fast-math fl
 their vectorised passes are IEEE-exact per particle: with reassociation allowed, a process
 that compiled them and one that loaded them from Numba's cache gave results that differed
 at round-off, which broke bitwise restarts. The scalar walks use
-:data:`slabsph.kernels.FASTMATH` (reassociation and FMA contraction, NaN-safe).
+:data:`slabsph.kernels.FASTMATH` (reassociation and FMA contraction, NaN-safe), the force
+walks without the contraction, for the same reason.
 
 Equations (SPEC section 3; paper section II):
 
@@ -37,8 +38,8 @@ from numba import njit, prange
 
 from .. import vecmath
 from ..arrays import range_max
-from ..kernels import (FASTMATH, NORM_1D, SUPPORT, h_terms_from_moments, m4_dshape_masked, m4_h_moments,
-                       m4_h_moments_masked)
+from ..kernels import (FASTMATH, FASTMATH_NO_FMA, NORM_1D, SUPPORT, h_terms_from_moments,
+                       m4_dshape_masked, m4_h_moments, m4_h_moments_masked)
 from ..neighbours import offsets_cover
 from .eos import pressure_and_sound_speed_at
 
@@ -521,13 +522,14 @@ def _forces_walk(z, v, m, h, hinv, rho, c, alpha, pt, pg, right_reach, left_reac
     mu_max[k] = mumax
 
 
-@njit(cache=True, fastmath=FASTMATH)
+@njit(cache=True, fastmath=FASTMATH_NO_FMA)
 def _forces_walks(z, v, m, h, hinv, rho, c, alpha, pt, pg, right_reach, left_reach, own_reach,
                   beta_over_alpha, eps, first, i0, i1, lo, hi, acc, dudt, mu_max):
     """:func:`_forces_walk` of the particles of the chunk ``[i0, i1)`` outside its vectorised
     part ``[lo, hi)``. One call per chunk: a call per particle costs more than its walk
     (array arguments are reference-counted), and inlined into :func:`force_kernel` the
-    walks stop LLVM from vectorising its offset pass."""
+    walks stop LLVM from vectorising its offset pass. No FMA contraction
+    (:data:`slabsph.kernels.FASTMATH_NO_FMA`): compiled and cached code then agree."""
     for i in range(i0, i1):
         if i < lo or i >= hi:
             _forces_walk(z, v, m, h, hinv, rho, c, alpha, pt, pg, right_reach, left_reach,
