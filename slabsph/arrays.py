@@ -138,6 +138,15 @@ class WorkBuffers:
 _SCAN_CHUNK = 8192
 
 
+#: Below this many elements the cheap element-wise and reduction kernels (a few operations
+#: per element) loop on the calling thread, with no parallel region: a region costs some
+#: 2.5 us on 1 thread and 3.5 us on 2 (omp layer, entered from compiled code; measured
+#: 2026-12-23), where such a pass over 5000 elements takes 1-5 us on one thread. On 1
+#: thread a region is pure overhead, and the two-fluid step at N = 1e4 (5000 particles of
+#: each species) enters some 40. The kernels keep their chunks whichever way they loop, so
+#: the results do not change.
+SERIAL_BELOW = 8192
+
 #: :func:`balanced_chunks` makes chunk counts multiples of this: an equal share for 1, 2, 3,
 #: 4, 6, 8, 12 or 24 threads.
 _SHARES = 24
@@ -166,20 +175,29 @@ def chunk_bounds(k, n_chunks, n):
     return k * n // n_chunks, (k + 1) * n // n_chunks
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=True, error_model="numpy")
 def is_sorted(z) -> bool:
     """Whether ``z`` is in non-decreasing order, by parallel chunks (NumPy's ``any(z[1:] <
     z[:-1])`` allocates, is serial and costs some 8 us at N = 5000)."""
     n = z.shape[0]
     n_chunks = balanced_chunks(n, _SCAN_CHUNK)
     descents = np.empty(n_chunks, dtype=np.int64)   # (np.zeros and .sum() would be
-    for ch in prange(n_chunks):                     # parallel regions of their own)
-        lo, hi = chunk_bounds(ch, n_chunks, n)
-        descents[ch] = count_descents(z, max(lo, 1), hi)
+    if n < SERIAL_BELOW:                            # parallel regions of their own)
+        for ch in range(n_chunks):
+            _chunk_descents(z, ch, n_chunks, n, descents)
+    else:
+        for ch in prange(n_chunks):
+            _chunk_descents(z, ch, n_chunks, n, descents)
     total = 0
     for ch in range(n_chunks):
         total += descents[ch]
     return total == 0
+
+
+@njit(cache=True, inline="always")
+def _chunk_descents(z, ch, n_chunks, n, descents):
+    lo, hi = chunk_bounds(ch, n_chunks, n)
+    descents[ch] = count_descents(z, max(lo, 1), hi)
 
 
 @njit(cache=True, inline="always")
@@ -193,7 +211,7 @@ def count_descents(z, lo, hi) -> int:
     return count
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=True, error_model="numpy")
 def largest(arrays) -> float:
     """The largest element of a tuple of arrays (``-inf`` if all are empty, NaN if any
     element is NaN, as ``np.max``): one call and one parallel region over the chunks of all
@@ -202,18 +220,30 @@ def largest(arrays) -> float:
     n_arrays = len(arrays)
     first_chunk = np.empty(n_arrays + 1, dtype=np.int64)
     first_chunk[0] = 0
+    n_elements = 0
     for k in range(n_arrays):
         first_chunk[k + 1] = first_chunk[k] + (arrays[k].shape[0] + _SCAN_CHUNK - 1) // _SCAN_CHUNK
+        n_elements += arrays[k].shape[0]
     n_chunks = first_chunk[n_arrays]
     per_chunk = np.empty(max(n_chunks, 1))
-    for g in prange(n_chunks):
-        k = 0
-        while first_chunk[k + 1] <= g:
-            k += 1
-        a = arrays[k]
-        lo = (g - first_chunk[k]) * _SCAN_CHUNK
-        per_chunk[g] = range_max(a, lo, min(lo + _SCAN_CHUNK, a.shape[0]))
+    if n_elements < SERIAL_BELOW:
+        for g in range(n_chunks):
+            _chunk_max(arrays, first_chunk, g, per_chunk)
+    else:
+        for g in prange(n_chunks):
+            _chunk_max(arrays, first_chunk, g, per_chunk)
     return range_max(per_chunk, 0, n_chunks)
+
+
+@njit(cache=True, inline="always")
+def _chunk_max(arrays, first_chunk, g, per_chunk):
+    """The largest element of chunk ``g`` of :func:`largest`'s arrays into ``per_chunk[g]``."""
+    k = 0
+    while first_chunk[k + 1] <= g:
+        k += 1
+    a = arrays[k]
+    lo = (g - first_chunk[k]) * _SCAN_CHUNK
+    per_chunk[g] = range_max(a, lo, min(lo + _SCAN_CHUNK, a.shape[0]))
 
 
 @njit(cache=True, inline="always")
@@ -229,20 +259,30 @@ def range_max(a, lo, hi) -> float:
     return np.nan if nan else vecmath.from_order_key(best)
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=True, error_model="numpy")
 def add_into(out, a, b) -> None:
     """``out[i] = a[i] + b[i]`` in parallel: ``np.add`` runs on one thread, 30-55 us at 5e4
     elements. ``out`` should not be ``a`` (:func:`increase` is): an output that overlaps an
     input fails LLVM's run-time overlap check and the loop runs unvectorised."""
-    for i in prange(out.shape[0]):
-        out[i] = a[i] + b[i]
+    n = out.shape[0]
+    if n < SERIAL_BELOW:
+        for i in range(n):
+            out[i] = a[i] + b[i]
+    else:
+        for i in prange(n):
+            out[i] = a[i] + b[i]
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=True, error_model="numpy")
 def increase(out, b) -> None:
     """``out[i] += b[i]`` in parallel (:func:`add_into` in place)."""
-    for i in prange(out.shape[0]):
-        out[i] += b[i]
+    n = out.shape[0]
+    if n < SERIAL_BELOW:
+        for i in range(n):
+            out[i] += b[i]
+    else:
+        for i in prange(n):
+            out[i] += b[i]
 
 
 @njit(cache=True)

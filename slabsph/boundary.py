@@ -25,8 +25,8 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit, prange
 
-from .arrays import (_SCAN_CHUNK, balanced_chunks, chunk_bounds, count_descents, padded_view,
-                     range_max)
+from .arrays import (_SCAN_CHUNK, SERIAL_BELOW, balanced_chunks, chunk_bounds, count_descents,
+                     padded_view, range_max)
 from .kernels import SUPPORT
 
 
@@ -270,7 +270,27 @@ def _count_outside(z, lo, hi, zmin, zmax) -> int:
 _NO_SUPPORTS = (np.empty(0),)
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, inline="always")
+def _wrap_and_scan_chunk(z, ch, n_chunks, periodic, zmin, zmax, supports, descents, widest):
+    """Chunk ``ch`` of :func:`_wrap_and_scan`: wrap, count its descents into
+    ``descents[ch]`` and its largest support into ``widest[ch]``."""
+    n = z.shape[0]
+    lo, hi = chunk_bounds(ch, n_chunks, n)
+    if periodic and _count_outside(z, lo, hi, zmin, zmax) > 0:
+        _wrap_range(z, lo, hi, zmin, zmax)   # (rare: a particle crossed the period)
+    descents[ch] = count_descents(z, lo + 1, hi)
+    best = -np.inf
+    for k in range(len(supports)):
+        a = supports[k]
+        a_lo, a_hi = chunk_bounds(ch, n_chunks, a.shape[0])
+        top = range_max(a, a_lo, a_hi)
+        best = top if top != top else max(best, top)     # (a NaN is kept)
+        if best != best:
+            break
+    widest[ch] = best
+
+
+@njit(cache=True, parallel=True, error_model="numpy")
 def _wrap_and_scan(z, periodic, zmin, zmax, supports):
     """:func:`_wrap_range` (if ``periodic``), :func:`slabsph.arrays.is_sorted` of the
     wrapped ``z`` and :func:`slabsph.arrays.largest` of the tuple of arrays ``supports`` (of
@@ -283,20 +303,12 @@ def _wrap_and_scan(z, periodic, zmin, zmax, supports):
     n_chunks = balanced_chunks(n, _SCAN_CHUNK)
     descents = np.empty(n_chunks, dtype=np.int64)
     widest = np.empty(n_chunks)
-    for ch in prange(n_chunks):
-        lo, hi = chunk_bounds(ch, n_chunks, n)
-        if periodic and _count_outside(z, lo, hi, zmin, zmax) > 0:
-            _wrap_range(z, lo, hi, zmin, zmax)   # (rare: a particle crossed the period)
-        descents[ch] = count_descents(z, lo + 1, hi)
-        best = -np.inf
-        for k in range(len(supports)):
-            a = supports[k]
-            a_lo, a_hi = chunk_bounds(ch, n_chunks, a.shape[0])
-            top = range_max(a, a_lo, a_hi)
-            best = top if top != top else max(best, top)     # (a NaN is kept)
-            if best != best:
-                break
-        widest[ch] = best
+    if n < SERIAL_BELOW:
+        for ch in range(n_chunks):
+            _wrap_and_scan_chunk(z, ch, n_chunks, periodic, zmin, zmax, supports, descents, widest)
+    else:
+        for ch in prange(n_chunks):
+            _wrap_and_scan_chunk(z, ch, n_chunks, periodic, zmin, zmax, supports, descents, widest)
     total = 0
     for ch in range(1, n_chunks):   # the first pair of each chunk, across its lower edge
         i = chunk_bounds(ch, n_chunks, n)[0]

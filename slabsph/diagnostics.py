@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
+from .arrays import SERIAL_BELOW
 from .physics.gravity import slab_potential_energy
 
 #: Particles per chunk of :func:`_weighted_sums` (fixed: the sums do not depend on the
@@ -162,22 +163,32 @@ def _ion_totals(m, rho_i, B, v_d):
     return out
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, inline="always")
+def _chunk_weighted_sums(w, a, b, c, ch, part):
+    """The three sums of :func:`_weighted_sums` over chunk ``ch`` into ``part[ch]``."""
+    sa = 0.0
+    sb = 0.0
+    sc = 0.0
+    for i in range(ch * _SUM_CHUNK, min((ch + 1) * _SUM_CHUNK, w.shape[0])):
+        sa += w[i] * a[i]
+        sb += w[i] * b[i]
+        sc += w[i] * c[i]
+    part[ch, 0] = sa
+    part[ch, 1] = sb
+    part[ch, 2] = sc
+
+
+@njit(cache=True, parallel=True, error_model="numpy")
 def _weighted_sums(w, a, b, c):
     n = w.shape[0]
     n_chunks = (n + _SUM_CHUNK - 1) // _SUM_CHUNK
     part = np.empty((max(n_chunks, 1), 3))  # (np.zeros, .sum(): parallel regions of their own)
-    for ch in prange(n_chunks):
-        sa = 0.0
-        sb = 0.0
-        sc = 0.0
-        for i in range(ch * _SUM_CHUNK, min((ch + 1) * _SUM_CHUNK, n)):
-            sa += w[i] * a[i]
-            sb += w[i] * b[i]
-            sc += w[i] * c[i]
-        part[ch, 0] = sa
-        part[ch, 1] = sb
-        part[ch, 2] = sc
+    if n < SERIAL_BELOW:
+        for ch in range(n_chunks):
+            _chunk_weighted_sums(w, a, b, c, ch, part)
+    else:
+        for ch in prange(n_chunks):
+            _chunk_weighted_sums(w, a, b, c, ch, part)
     sa = 0.0
     sb = 0.0
     sc = 0.0

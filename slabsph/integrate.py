@@ -26,7 +26,7 @@ import numpy as np
 from numba import njit, prange
 
 from . import vecmath
-from .arrays import balanced_chunks, chunk_bounds
+from .arrays import SERIAL_BELOW, balanced_chunks, chunk_bounds
 from .physics.hydro import switched_alpha
 from .timestep import (CHUNK, alfven_speed, keep_larger, limits_from_rates, neutral_rates,
                        smallest)
@@ -39,54 +39,95 @@ def _predict_h(h, divv, dt):
     return h * min(max(f, 0.5), 2.0)
 
 
-@njit(cache=True, parallel=True)
-def _kick_drift(z, v, acc, v_half, u, dudt, u_half, h, divv, dt, evolve_u):
-    """Leapfrog opening half kick, drift, and the predicted end-of-step ``v`` and ``u``."""
+@njit(cache=True, inline="always")
+def _kick_drift_at(i, z, v, acc, v_half, u, dudt, u_half, h, divv, dt, evolve_u):
     half = 0.5 * dt
-    for i in prange(z.shape[0]):
-        vh = v[i] + half * acc[i]
-        v_half[i] = vh
-        z[i] += dt * vh
-        v[i] = vh + half * acc[i]
-        if evolve_u:
-            uh = u[i] + half * dudt[i]
-            u_half[i] = uh
-            u[i] = uh + half * dudt[i]
-        h[i] = _predict_h(h[i], divv[i], dt)
+    vh = v[i] + half * acc[i]
+    v_half[i] = vh
+    z[i] += dt * vh
+    v[i] = vh + half * acc[i]
+    if evolve_u:
+        uh = u[i] + half * dudt[i]
+        u_half[i] = uh
+        u[i] = uh + half * dudt[i]
+    h[i] = _predict_h(h[i], divv[i], dt)
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=True, error_model="numpy")
+def _kick_drift(z, v, acc, v_half, u, dudt, u_half, h, divv, dt, evolve_u):
+    """Leapfrog opening half kick, drift, and the predicted end-of-step ``v`` and ``u``
+    (serial below :data:`slabsph.arrays.SERIAL_BELOW` particles, as the loops below)."""
+    n = z.shape[0]
+    if n < SERIAL_BELOW:
+        for i in range(n):
+            _kick_drift_at(i, z, v, acc, v_half, u, dudt, u_half, h, divv, dt, evolve_u)
+    else:
+        for i in prange(n):
+            _kick_drift_at(i, z, v, acc, v_half, u, dudt, u_half, h, divv, dt, evolve_u)
+
+
+@njit(cache=True, inline="always")
+def _euler_at(i, z, v, acc, u, dudt, h, divv, dt, evolve_u):
+    z[i] += dt * v[i]
+    v[i] += dt * acc[i]
+    if evolve_u:
+        u[i] += dt * dudt[i]
+    h[i] = _predict_h(h[i], divv[i], dt)
+
+
+@njit(cache=True, parallel=True, error_model="numpy")
 def _euler_update(z, v, acc, u, dudt, h, divv, dt, evolve_u):
-    for i in prange(z.shape[0]):
-        z[i] += dt * v[i]
-        v[i] += dt * acc[i]
-        if evolve_u:
-            u[i] += dt * dudt[i]
-        h[i] = _predict_h(h[i], divv[i], dt)
+    n = z.shape[0]
+    if n < SERIAL_BELOW:
+        for i in range(n):
+            _euler_at(i, z, v, acc, u, dudt, h, divv, dt, evolve_u)
+    else:
+        for i in prange(n):
+            _euler_at(i, z, v, acc, u, dudt, h, divv, dt, evolve_u)
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, inline="always")
+def _predict_ion(a, z, v, v_start, B, dBdt, dBdt_start, dt, with_field):
+    v_start[a] = v[a]
+    dBdt_start[a] = dBdt[a]
+    z[a] += dt * v[a]
+    if with_field:
+        B[a] += dt * dBdt[a]
+
+
+@njit(cache=True, parallel=True, error_model="numpy")
 def ion_predictor(z, v, v_start, B, dBdt, dBdt_start, dt, with_field):
     """The ions' start of a step: ``v_start = v``, ``dBdt_start = dBdt``, and the Euler
     predictor ``z += dt v`` (and ``B += dt dB/dt`` where eq. 14 integrates the field).
     ``v`` is the velocity the step carries the ions with."""
-    for a in prange(z.shape[0]):
-        v_start[a] = v[a]
-        dBdt_start[a] = dBdt[a]
-        z[a] += dt * v[a]
-        if with_field:
-            B[a] += dt * dBdt[a]
+    n = z.shape[0]
+    if n < SERIAL_BELOW:
+        for a in range(n):
+            _predict_ion(a, z, v, v_start, B, dBdt, dBdt_start, dt, with_field)
+    else:
+        for a in prange(n):
+            _predict_ion(a, z, v, v_start, B, dBdt, dBdt_start, dt, with_field)
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, inline="always")
+def _correct_ion(a, z, v, v_start, B, dBdt, dBdt_start, half, with_field):
+    z[a] += half * (v[a] - v_start[a])
+    if with_field:
+        B[a] += half * (dBdt[a] - dBdt_start[a])
+
+
+@njit(cache=True, parallel=True, error_model="numpy")
 def ion_corrector(z, v, v_start, B, dBdt, dBdt_start, dt, with_field):
     """The trapezoidal correction of :func:`ion_predictor` with the end-of-step rates,
     ``z += dt/2 (v - v_start)`` (and the same for ``B``)."""
     half = 0.5 * dt
-    for a in prange(z.shape[0]):
-        z[a] += half * (v[a] - v_start[a])
-        if with_field:
-            B[a] += half * (dBdt[a] - dBdt_start[a])
+    n = z.shape[0]
+    if n < SERIAL_BELOW:
+        for a in range(n):
+            _correct_ion(a, z, v, v_start, B, dBdt, dBdt_start, half, with_field)
+    else:
+        for a in prange(n):
+            _correct_ion(a, z, v, v_start, B, dBdt, dBdt_start, half, with_field)
 
 
 @njit(cache=True)

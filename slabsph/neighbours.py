@@ -22,7 +22,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
-from .arrays import balanced_chunks, chunk_bounds
+from .arrays import SERIAL_BELOW, balanced_chunks, chunk_bounds
 from .kernels import FASTMATH, NORM_1D, SUPPORT, m4_h_moments_masked, m4_h_terms
 
 
@@ -129,7 +129,18 @@ def _ends_descend(z, h, ju, right, left):
                  or left < z[before] - SUPPORT * h[before]) else 0
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, inline="always")
+def _support_descents(z, h, ch, n_chunks) -> int:
+    """How many particles of chunk ``ch`` have a support end before the previous one's."""
+    count = 0
+    lo, hi = chunk_bounds(ch, n_chunks, z.shape[0])
+    for j in range(max(lo, 1), hi):
+        ju = np.uintp(j)
+        count += _ends_descend(z, h, ju, z[ju] + SUPPORT * h[ju], z[ju] - SUPPORT * h[ju])
+    return count
+
+
+@njit(cache=True, parallel=True, error_model="numpy")
 def supports_in_order(z, h) -> bool:
     """Whether both ends ``z_j -+ 2 h_j`` of the supports are non-decreasing along sorted
     particles (wherever ``|dh/dz| < 1/2``): then each is its own running extremum of
@@ -138,13 +149,12 @@ def supports_in_order(z, h) -> bool:
     n = z.shape[0]
     n_chunks = balanced_chunks(n, _SCAN_CHUNK)
     descents = np.empty(n_chunks, dtype=np.int64)
-    for ch in prange(n_chunks):
-        count = 0
-        lo, hi = chunk_bounds(ch, n_chunks, n)
-        for j in range(max(lo, 1), hi):
-            ju = np.uintp(j)
-            count += _ends_descend(z, h, ju, z[ju] + SUPPORT * h[ju], z[ju] - SUPPORT * h[ju])
-        descents[ch] = count
+    if n < SERIAL_BELOW:
+        for ch in range(n_chunks):
+            descents[ch] = _support_descents(z, h, ch, n_chunks)
+    else:
+        for ch in prange(n_chunks):
+            descents[ch] = _support_descents(z, h, ch, n_chunks)
     total = 0
     for ch in range(n_chunks):
         total += descents[ch]
@@ -234,7 +244,7 @@ def _carries_change(right_reach, left_reach, from_left, from_right, n):
     return False
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=True, error_model="numpy")
 def support_reach(z, h, right_reach, left_reach):
     """Running maximum of ``z_j + 2 h_j`` from the left and minimum of ``z_j - 2 h_j`` from
     the right over sorted particles: no particle left of ``j`` reaches past
@@ -248,9 +258,15 @@ def support_reach(z, h, right_reach, left_reach):
     result is that of one serial scan)."""
     n = z.shape[0]
     n_chunks = balanced_chunks(n, _SCAN_CHUNK)
-    for ch in prange(n_chunks):
-        lo, hi = chunk_bounds(ch, n_chunks, n)
-        _chunk_reaches(z, h, lo, hi, right_reach, left_reach)
+    serial = n < SERIAL_BELOW
+    if serial:
+        for ch in range(n_chunks):
+            lo, hi = chunk_bounds(ch, n_chunks, n)
+            _chunk_reaches(z, h, lo, hi, right_reach, left_reach)
+    else:
+        for ch in prange(n_chunks):
+            lo, hi = chunk_bounds(ch, n_chunks, n)
+            _chunk_reaches(z, h, lo, hi, right_reach, left_reach)
     from_left = np.empty(n_chunks)
     from_right = np.empty(n_chunks)
     run = -np.inf
@@ -267,14 +283,24 @@ def support_reach(z, h, right_reach, left_reach):
             run = min(run, left_reach[lo])
     if not _carries_change(right_reach, left_reach, from_left, from_right, n):
         return                     # (as where the supports' ends are in order: no second region)
-    for ch in prange(n_chunks):
-        # Within a chunk both reaches are non-decreasing, so the carried extrema replace a
-        # prefix of right_reach and a suffix of left_reach: those of the particles that
-        # reach less far than a neighbouring chunk's do, usually a few
-        lo, hi = chunk_bounds(ch, n_chunks, n)
-        if hi > lo:
-            _raise_prefix(right_reach, lo, hi, from_left[ch])
-            _lower_suffix(left_reach, lo, hi, from_right[ch])
+    # Within a chunk both reaches are non-decreasing, so the carried extrema replace a prefix
+    # of right_reach and a suffix of left_reach: those of the particles that reach less far
+    # than a neighbouring chunk's do, usually a few
+    if serial:
+        for ch in range(n_chunks):
+            _carry_into_chunk(right_reach, left_reach, from_left, from_right, ch, n_chunks, n)
+    else:
+        for ch in prange(n_chunks):
+            _carry_into_chunk(right_reach, left_reach, from_left, from_right, ch, n_chunks, n)
+
+
+@njit(cache=True, inline="always")
+def _carry_into_chunk(right_reach, left_reach, from_left, from_right, ch, n_chunks, n):
+    """The extrema carried from the chunks before and after chunk ``ch`` applied to it."""
+    lo, hi = chunk_bounds(ch, n_chunks, n)
+    if hi > lo:
+        _raise_prefix(right_reach, lo, hi, from_left[ch])
+        _lower_suffix(left_reach, lo, hi, from_right[ch])
 
 
 @njit(cache=True)

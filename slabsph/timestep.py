@@ -14,7 +14,7 @@ import numpy as np
 from numba import njit, prange
 
 from . import vecmath
-from .arrays import balanced_chunks, chunk_bounds
+from .arrays import SERIAL_BELOW, balanced_chunks, chunk_bounds
 
 _TINY = 1e-300
 
@@ -75,7 +75,7 @@ def alfven_speed(B, rho):
     return abs(B) / np.sqrt(rho)
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=True, error_model="numpy")
 def _neutral_limits(paper, h, v, c, acc, alpha, beta_over_alpha, mu_max, B, rho, with_alfven):
     """``(min h / signal, min h / |a|)`` over the particles (chunked parallel maxima of
     :func:`neutral_rates`, with the Alfven speed of ``B, rho`` ``with_alfven``)."""
@@ -83,19 +83,32 @@ def _neutral_limits(paper, h, v, c, acc, alpha, beta_over_alpha, mu_max, B, rho,
     n_chunks = balanced_chunks(n, CHUNK)
     cour = np.empty(n_chunks)       # (np.full and .min() would be parallel regions
     accel = np.empty(n_chunks)      # of their own: explicit loops, see smallest)
-    for k in prange(n_chunks):
-        rate_c = vecmath.order_key(0.0)
-        rate_a = rate_c
-        lo, hi = chunk_bounds(k, n_chunks, n)
-        for i_ in range(lo, hi):
-            i = np.uintp(i_)       # unsigned: no wrap-around test, so the loop vectorises
-            v_a = alfven_speed(B[i], rho[i]) if with_alfven else 0.0
-            r_c, r_a = neutral_rates(paper, 1.0 / h[i], v[i], c[i], acc[i], alpha[i],
-                                     beta_over_alpha, mu_max[i], v_a)
-            rate_c = keep_larger(rate_c, r_c)
-            rate_a = keep_larger(rate_a, r_a)
-        cour[k], accel[k] = limits_from_rates(rate_c, rate_a)
+    if n < SERIAL_BELOW:
+        for k in range(n_chunks):
+            cour[k], accel[k] = _neutral_chunk_limits(k, n_chunks, paper, h, v, c, acc, alpha,
+                                                      beta_over_alpha, mu_max, B, rho, with_alfven)
+    else:
+        for k in prange(n_chunks):
+            cour[k], accel[k] = _neutral_chunk_limits(k, n_chunks, paper, h, v, c, acc, alpha,
+                                                      beta_over_alpha, mu_max, B, rho, with_alfven)
     return smallest(cour, n_chunks), smallest(accel, n_chunks)
+
+
+@njit(cache=True, inline="always")
+def _neutral_chunk_limits(k, n_chunks, paper, h, v, c, acc, alpha, beta_over_alpha, mu_max, B,
+                          rho, with_alfven):
+    """:func:`_neutral_limits` over chunk ``k``."""
+    rate_c = vecmath.order_key(0.0)
+    rate_a = rate_c
+    lo, hi = chunk_bounds(k, n_chunks, h.shape[0])
+    for i_ in range(lo, hi):
+        i = np.uintp(i_)           # unsigned: no wrap-around test, so the loop vectorises
+        v_a = alfven_speed(B[i], rho[i]) if with_alfven else 0.0
+        r_c, r_a = neutral_rates(paper, 1.0 / h[i], v[i], c[i], acc[i], alpha[i],
+                                 beta_over_alpha, mu_max[i], v_a)
+        rate_c = keep_larger(rate_c, r_c)
+        rate_a = keep_larger(rate_a, r_a)
+    return limits_from_rates(rate_c, rate_a)
 
 
 def neutral_step_size(courant: float, limits) -> float:
@@ -115,7 +128,7 @@ def neutral_timestep(criteria: str, courant: float, h, v, c, acc, alpha, beta_ov
                                                       with_alfven))
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=True, error_model="numpy")
 def _ion_limits(paper, h, h_x, B, rho_i, rho_n, c, v, gamma_ad):
     """``(min h / signal, min h^2 / eta_AD)`` over the ions (chunked parallel minima), with
     ``h = min(h, h_x)`` in the first; see :func:`ion_timestep`."""
@@ -123,26 +136,37 @@ def _ion_limits(paper, h, h_x, B, rho_i, rho_n, c, v, gamma_ad):
     n_chunks = balanced_chunks(n, CHUNK)
     signal = np.empty(n_chunks)
     diffusion = np.empty(n_chunks)
-    for k in prange(n_chunks):
-        best_s = vecmath.order_key(np.inf)
-        best_d = best_s
-        lo, hi = chunk_bounds(k, n_chunks, n)
-        for a_ in range(lo, hi):
-            a = np.uintp(a_)       # unsigned: no wrap-around test, so the loop vectorises
-            hh = min(h[a], h_x[a])
-            if paper:
-                v_a = alfven_speed(B[a], rho_i[a])
-                q_s = min(hh / max(v_a, _TINY), hh / max(abs(v[a]), _TINY))
-            else:
-                v_an = alfven_speed(B[a], rho_n[a])
-                q_s = hh / max(c[a] + v_an + abs(v[a]), _TINY)
-            best_s = keep_smaller(best_s, q_s)
-            eta_ad = B[a] * B[a] / (gamma_ad * rho_i[a] * rho_n[a])
-            # the drift is a sum over ions: its stability is set by the ion smoothing length
-            best_d = keep_smaller(best_d, h[a] * h[a] / max(eta_ad, _TINY))
-        signal[k] = vecmath.from_order_key(best_s)
-        diffusion[k] = vecmath.from_order_key(best_d)
+    if n < SERIAL_BELOW:
+        for k in range(n_chunks):
+            signal[k], diffusion[k] = _ion_chunk_limits(k, n_chunks, paper, h, h_x, B, rho_i,
+                                                        rho_n, c, v, gamma_ad)
+    else:
+        for k in prange(n_chunks):
+            signal[k], diffusion[k] = _ion_chunk_limits(k, n_chunks, paper, h, h_x, B, rho_i,
+                                                        rho_n, c, v, gamma_ad)
     return smallest(signal, n_chunks), smallest(diffusion, n_chunks)
+
+
+@njit(cache=True, inline="always")
+def _ion_chunk_limits(k, n_chunks, paper, h, h_x, B, rho_i, rho_n, c, v, gamma_ad):
+    """:func:`_ion_limits` over chunk ``k``."""
+    best_s = vecmath.order_key(np.inf)
+    best_d = best_s
+    lo, hi = chunk_bounds(k, n_chunks, h.shape[0])
+    for a_ in range(lo, hi):
+        a = np.uintp(a_)           # unsigned: no wrap-around test, so the loop vectorises
+        hh = min(h[a], h_x[a])
+        if paper:
+            v_a = alfven_speed(B[a], rho_i[a])
+            q_s = min(hh / max(v_a, _TINY), hh / max(abs(v[a]), _TINY))
+        else:
+            v_an = alfven_speed(B[a], rho_n[a])
+            q_s = hh / max(c[a] + v_an + abs(v[a]), _TINY)
+        best_s = keep_smaller(best_s, q_s)
+        eta_ad = B[a] * B[a] / (gamma_ad * rho_i[a] * rho_n[a])
+        # the drift is a sum over ions: its stability is set by the ion smoothing length
+        best_d = keep_smaller(best_d, h[a] * h[a] / max(eta_ad, _TINY))
+    return vecmath.from_order_key(best_s), vecmath.from_order_key(best_d)
 
 
 def ion_timestep(criteria: str, courant: float, ions, gamma_ad: float,
@@ -169,25 +193,35 @@ def ad_diffusion_timestep(courant: float, ions, gamma_ad: float) -> float:
     return courant * float(diffusion)
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=True, error_model="numpy")
 def _cooling_limit(u, cool, heat_cr, heat_ad, ad_heating, beta):
     """``min u / max(|Omega|, |beta Lambda|)`` (chunked parallel minimum); see
     :func:`cooling_timestep`."""
     n = u.shape[0]
     n_chunks = balanced_chunks(n, CHUNK)
     best = np.empty(n_chunks)
-    for k in prange(n_chunks):
-        b = vecmath.order_key(np.inf)
-        lo, hi = chunk_bounds(k, n_chunks, n)
-        for i_ in range(lo, hi):
-            i = np.uintp(i_)       # unsigned: no wrap-around test, so the loop vectorises
-            net = cool[i] - heat_cr[i]
-            if ad_heating:
-                net -= heat_ad[i]
-            scale = max(abs(net), abs(beta[i] * cool[i]))
-            b = keep_smaller(b, u[i] / max(scale, _TINY))
-        best[k] = vecmath.from_order_key(b)
+    if n < SERIAL_BELOW:
+        for k in range(n_chunks):
+            best[k] = _cooling_chunk_limit(k, n_chunks, u, cool, heat_cr, heat_ad, ad_heating, beta)
+    else:
+        for k in prange(n_chunks):
+            best[k] = _cooling_chunk_limit(k, n_chunks, u, cool, heat_cr, heat_ad, ad_heating, beta)
     return smallest(best, n_chunks)
+
+
+@njit(cache=True, inline="always")
+def _cooling_chunk_limit(k, n_chunks, u, cool, heat_cr, heat_ad, ad_heating, beta):
+    """:func:`_cooling_limit` over chunk ``k``."""
+    b = vecmath.order_key(np.inf)
+    lo, hi = chunk_bounds(k, n_chunks, u.shape[0])
+    for i_ in range(lo, hi):
+        i = np.uintp(i_)           # unsigned: no wrap-around test, so the loop vectorises
+        net = cool[i] - heat_cr[i]
+        if ad_heating:
+            net -= heat_ad[i]
+        scale = max(abs(net), abs(beta[i] * cool[i]))
+        b = keep_smaller(b, u[i] / max(scale, _TINY))
+    return vecmath.from_order_key(b)
 
 
 def cooling_timestep(courant: float, u, cool, heat_cr, heat_ad, ad_heating: bool, beta) -> float:

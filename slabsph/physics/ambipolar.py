@@ -12,6 +12,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
+from ..arrays import SERIAL_BELOW
 from ..kernels import FASTMATH, NORM_1D, SUPPORT, m4_dshape_masked, m4_shape, m4_shape_masked
 from ..neighbours import (NO_SHIFT, search_from, searched_ranges, start_shift, support_reach,
                           window_run)
@@ -526,13 +527,24 @@ def neville_interpolate(zq, zs, fs, npts, out, start):
 
 
 # -- per-ion and per-neutral updates of the coupling (fused elementwise passes) -------------
+# (each loops on the calling thread below slabsph.arrays.SERIAL_BELOW elements)
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, inline="always")
+def _volume_and_inverse_h_at(s, m, rho, h, vol_out, hinv_out):
+    vol_out[s] = m[s] / rho[s]
+    hinv_out[s] = 1.0 / h[s]
+
+
+@njit(cache=True, parallel=True, error_model="numpy")
 def volumes_and_inverse_h(m, rho, h, vol_out, hinv_out):
     """The SPH volumes ``V = m / rho`` and ``1 / h`` of the sources of a pair sum."""
-    for s in prange(m.shape[0]):
-        vol_out[s] = m[s] / rho[s]
-        hinv_out[s] = 1.0 / h[s]
+    n = m.shape[0]
+    if n < SERIAL_BELOW:
+        for s in range(n):
+            _volume_and_inverse_h_at(s, m, rho, h, vol_out, hinv_out)
+    else:
+        for s in prange(n):
+            _volume_and_inverse_h_at(s, m, rho, h, vol_out, hinv_out)
 
 
 @njit(cache=True, parallel=True)
@@ -541,7 +553,8 @@ def ion_masses_and_field(h, eta, rho_n, law, phi, field_from_flux, rho_i, m, B):
     at the neutral density ``rho_n`` into ``rho_i``; eq. (5) in closed form,
     ``m_a = rho_i,a V_a`` with the number-density volume ``V_a = h_a / eta``; and the field
     the ion's flux gives, ``B_a = phi_a / V_a``; without ``field_from_flux`` (eq. 14
-    integrates B) the flux follows the field, ``phi_a = B_a V_a``."""
+    integrates B) the flux follows the field, ``phi_a = B_a V_a``. (Parallel at any size:
+    its serial loop ran 6x slower than one thread's parallel region at 5000 ions.)"""
     for a in prange(h.shape[0]):
         vol = h[a] / eta
         r = ion_density_at(rho_n[a], law)
@@ -553,32 +566,62 @@ def ion_masses_and_field(h, eta, rho_n, law, phi, field_from_flux, rho_i, m, B):
             phi[a] = B[a] * vol
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, inline="always")
+def _magnetic_drift_at(a, mag, gamma_ad, rho_n, drag, v_d):
+    drag[a] = gamma_ad * rho_n[a]
+    v_d[a] = mag[a] / drag[a]
+
+
+@njit(cache=True, parallel=True, error_model="numpy")
 def magnetic_drift(mag, gamma_ad, rho_n, drag, v_d):
     """The drift of eq. (10) without the ion viscosity, ``v_d = mag / (gamma_AD rho_n)``;
     ``drag`` takes ``gamma_AD rho_n``."""
-    for a in prange(mag.shape[0]):
-        drag[a] = gamma_ad * rho_n[a]
-        v_d[a] = mag[a] / drag[a]
+    n = mag.shape[0]
+    if n < SERIAL_BELOW:
+        for a in range(n):
+            _magnetic_drift_at(a, mag, gamma_ad, rho_n, drag, v_d)
+    else:
+        for a in prange(n):
+            _magnetic_drift_at(a, mag, gamma_ad, rho_n, drag, v_d)
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, inline="always")
+def _implicit_viscous_drift_at(a, mag, visc, diag, drag, v_d):
+    v_d[a] = (mag[a] + visc[a] + diag[a] * v_d[a]) / (drag[a] + diag[a])
+
+
+@njit(cache=True, parallel=True, error_model="numpy")
 def implicit_viscous_drift(mag, visc, diag, drag, v_d):
     """The drift with the ion viscosity's self term implicit,
     ``v_d = (mag + visc(v*) + D v*) / (gamma_AD rho_n + D)``, from the predictor ``v* = v_d``."""
-    for a in prange(mag.shape[0]):
-        v_d[a] = (mag[a] + visc[a] + diag[a] * v_d[a]) / (drag[a] + diag[a])
+    n = mag.shape[0]
+    if n < SERIAL_BELOW:
+        for a in range(n):
+            _implicit_viscous_drift_at(a, mag, visc, diag, drag, v_d)
+    else:
+        for a in prange(n):
+            _implicit_viscous_drift_at(a, mag, visc, diag, drag, v_d)
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, inline="always")
+def _drag_and_heating_at(k, gamma_ad, rho, law, v_d, rho_i, a_drag, heat_ad):
+    r = ion_density_at(rho[k], law)
+    rho_i[k] = r
+    g = gamma_ad * r
+    a_drag[k] = g * v_d[k]
+    heat_ad[k] = g * (v_d[k] * v_d[k])
+
+
+@njit(cache=True, parallel=True, error_model="numpy")
 def drag_and_heating(gamma_ad, rho, law, v_d, rho_i, a_drag, heat_ad):
     """The neutrals' ion density of the ionisation law ``law`` (eq. 4;
     :attr:`IonisationLaw.params`) at their density ``rho`` into ``rho_i``, their drag
     acceleration ``gamma_AD rho_i v_d`` (eq. 11) and ambipolar heating ``gamma_AD rho_i v_d^2``
     (eq. 28)."""
-    for k in prange(v_d.shape[0]):
-        r = ion_density_at(rho[k], law)
-        rho_i[k] = r
-        g = gamma_ad * r
-        a_drag[k] = g * v_d[k]
-        heat_ad[k] = g * (v_d[k] * v_d[k])
+    n = v_d.shape[0]
+    if n < SERIAL_BELOW:
+        for k in range(n):
+            _drag_and_heating_at(k, gamma_ad, rho, law, v_d, rho_i, a_drag, heat_ad)
+    else:
+        for k in prange(n):
+            _drag_and_heating_at(k, gamma_ad, rho, law, v_d, rho_i, a_drag, heat_ad)

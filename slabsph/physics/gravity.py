@@ -16,6 +16,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
+from ..arrays import SERIAL_BELOW
+
 
 #: Particles per chunk of the parallel prefix sum of :func:`slab_gravity` (fixed: the field
 #: does not depend on the number of threads).
@@ -35,40 +37,73 @@ def slab_gravity(z, m, G, periodic, length, g, acc=None):
     # (np.empty and explicit loops: np.zeros and .sum() would be parallel regions of their own)
     below_chunk = np.empty(n_chunks + 1)
     below_chunk[0] = 0.0
-    for ch in prange(n_chunks):
-        s = 0.0
-        for i in range(ch * _SCAN_CHUNK, min((ch + 1) * _SCAN_CHUNK, n)):
-            s += m[i]
-        below_chunk[ch + 1] = s
+    serial = n < SERIAL_BELOW
+    if serial:
+        for ch in range(n_chunks):
+            below_chunk[ch + 1] = _chunk_mass(m, ch)
+    else:
+        for ch in prange(n_chunks):
+            below_chunk[ch + 1] = _chunk_mass(m, ch)
     for ch in range(n_chunks):
         below_chunk[ch + 1] += below_chunk[ch]
     total = below_chunk[n_chunks]
     c = -2.0 * np.pi * G
     slope = 4.0 * np.pi * G * total / length if periodic else 0.0
     weighted = np.empty(max(n_chunks, 1))
-    for ch in prange(n_chunks):
-        below = below_chunk[ch]
-        work = 0.0                 # sum of m g over the chunk (periodic)
-        for i in range(ch * _SCAN_CHUNK, min((ch + 1) * _SCAN_CHUNK, n)):
-            gi = c * (2.0 * below + m[i] - total)
-            below += m[i]
-            if periodic:
-                gi += slope * z[i]
-                work += m[i] * gi
-            elif acc is not None:
-                acc[i] += gi
-            g[i] = gi
-        weighted[ch] = work
+    if serial:
+        for ch in range(n_chunks):
+            weighted[ch] = _chunk_field(z, m, c, total, slope, periodic, below_chunk[ch], ch, g, acc)
+    else:
+        for ch in prange(n_chunks):
+            weighted[ch] = _chunk_field(z, m, c, total, slope, periodic, below_chunk[ch], ch, g, acc)
     if periodic:
         mean = 0.0
         for ch in range(n_chunks):
             mean += weighted[ch]
         mean /= total
-        for ch in prange(n_chunks):
-            for i in range(ch * _SCAN_CHUNK, min((ch + 1) * _SCAN_CHUNK, n)):
-                g[i] -= mean
-                if acc is not None:
-                    acc[i] += g[i]
+        if serial:
+            for ch in range(n_chunks):
+                _remove_mean(g, acc, mean, ch)
+        else:
+            for ch in prange(n_chunks):
+                _remove_mean(g, acc, mean, ch)
+
+
+@njit(cache=True, inline="always")
+def _chunk_mass(m, ch):
+    """The mass of chunk ``ch`` of :func:`slab_gravity`."""
+    s = 0.0
+    for i in range(ch * _SCAN_CHUNK, min((ch + 1) * _SCAN_CHUNK, m.shape[0])):
+        s += m[i]
+    return s
+
+
+@njit(cache=True, inline="always")
+def _chunk_field(z, m, c, total, slope, periodic, below, ch, g, acc):
+    """The field of chunk ``ch`` of :func:`slab_gravity` from the mass ``below`` it (and
+    added to ``acc`` unless ``periodic``, whose mean is removed first); returns the chunk's
+    sum of ``m g`` (periodic, else 0)."""
+    work = 0.0
+    for i in range(ch * _SCAN_CHUNK, min((ch + 1) * _SCAN_CHUNK, m.shape[0])):
+        gi = c * (2.0 * below + m[i] - total)
+        below += m[i]
+        if periodic:
+            gi += slope * z[i]
+            work += m[i] * gi
+        elif acc is not None:
+            acc[i] += gi
+        g[i] = gi
+    return work
+
+
+@njit(cache=True, inline="always")
+def _remove_mean(g, acc, mean, ch):
+    """The periodic field's mean out of chunk ``ch`` of :func:`slab_gravity` (and the field
+    into ``acc``)."""
+    for i in range(ch * _SCAN_CHUNK, min((ch + 1) * _SCAN_CHUNK, g.shape[0])):
+        g[i] -= mean
+        if acc is not None:
+            acc[i] += g[i]
 
 
 @njit(cache=True)

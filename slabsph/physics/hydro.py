@@ -37,7 +37,7 @@ import numpy as np
 from numba import njit, prange
 
 from .. import vecmath
-from ..arrays import range_max
+from ..arrays import SERIAL_BELOW, range_max
 from ..kernels import (FASTMATH, FASTMATH_NO_FMA, NORM_1D, SUPPORT, h_terms_from_moments,
                        m4_dshape_masked, m4_h_moments, m4_h_moments_masked)
 from ..neighbours import offsets_cover
@@ -372,7 +372,7 @@ def _pressure_terms_at(i, rho, u, omega, h, eos, ideal_mhd, b_per_rho, B, p_ext,
     return (p_i + p_mag - p_ext) * inv, p_i * inv
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=True, error_model="numpy")
 def pressure_terms(rho, u, omega, h, eos, ideal_mhd, b_per_rho, B, p_ext, p, c, p_force_term,
                    p_gas_term, hinv, gas_term):
     """What the force sweep needs of every particle, once its density is known: ``p`` and
@@ -384,12 +384,22 @@ def pressure_terms(rho, u, omega, h, eos, ideal_mhd, b_per_rho, B, p_ext, p, c, 
 
     Two loops, not one with a condition on the store: LLVM checks at run time that the
     arrays a vectorised loop stores to do not overlap those it reads, over the whole loop's
-    range, whether the store happens or not, and runs its scalar version where they may."""
+    range, whether the store happens or not, and runs its scalar version where they may.
+    Serial below :data:`slabsph.arrays.SERIAL_BELOW` particles."""
     n = rho.shape[0]
-    if gas_term:
+    serial = n < SERIAL_BELOW
+    if gas_term and serial:
+        for i in range(n):
+            p_force_term[i], p_gas_term[i] = _pressure_terms_at(
+                i, rho, u, omega, h, eos, ideal_mhd, b_per_rho, B, p_ext, p, c, hinv)
+    elif gas_term:
         for i in prange(n):
             p_force_term[i], p_gas_term[i] = _pressure_terms_at(
                 i, rho, u, omega, h, eos, ideal_mhd, b_per_rho, B, p_ext, p, c, hinv)
+    elif serial:
+        for i in range(n):
+            p_force_term[i] = _pressure_terms_at(i, rho, u, omega, h, eos, ideal_mhd, b_per_rho,
+                                                 B, p_ext, p, c, hinv)[0]
     else:
         for i in prange(n):
             p_force_term[i] = _pressure_terms_at(i, rho, u, omega, h, eos, ideal_mhd, b_per_rho,

@@ -620,3 +620,15 @@ def m4_w(r, h):
     w = np.where(q < 1.0, 1.0 - 1.5 * q**2 + 0.75 * q**3,
                  np.where(q < 2.0, 0.25 * (2.0 - q) ** 3, 0.0))
     return 2.0 / 3.0 / h * w
+
+
+def slab_field_by_cumsum(z, m, periodic, length, G=1.0):
+    """Eq. (17) at sorted ``z`` from NumPy's serial cumulative mass, ``g = -2 pi G (2 M_below
+    + m - M)``; ``periodic``: plus the Jeans swindle's ``4 pi G M z / L``, less its mass-weighted
+    mean (no net force)."""
+    below = np.cumsum(m) - m
+    ref = -2.0 * np.pi * G * (2.0 * below + m - m.sum())
+    if periodic:
+        ref += 4.0 * np.pi * G * m.sum() / length * z
+        ref -= np.sum(m * ref) / m.sum()
+    return ref

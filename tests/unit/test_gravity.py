@@ -6,6 +6,7 @@ import pytest
 import slabsph
 from slabsph.physics.gravity import direct_sum_gravity, slab_gravity, slab_potential_energy
 from slabsph.problems import slab
+from tests.helpers.analytic import slab_field_by_cumsum
 
 #: Issue 3: O(N) slab gravity equals the direct sum to 1e-12 relative.
 DIRECT_TOL = 1e-12
@@ -85,11 +86,7 @@ def test_parallel_prefix_sum_across_chunks(periodic):
     m = rng.uniform(0.1, 10.0, n)
     g = np.empty(n)
     slab_gravity(z, m, 1.0, periodic, length, g)
-    below = np.cumsum(m) - m
-    ref = -2.0 * np.pi * (2.0 * below + m - m.sum())
-    if periodic:
-        ref += 4.0 * np.pi * m.sum() / length * z
-        ref -= np.sum(m * ref) / m.sum()
+    ref = slab_field_by_cumsum(z, m, periodic, length)
     err = np.max(np.abs(g - ref)) / np.max(np.abs(ref))
     assert err < DIRECT_TOL, f"chunked slab gravity differs from the serial sum by {err:.2e}"
 

@@ -1,7 +1,8 @@
 """The time-step minima of :mod:`slabsph.timestep` and the closing pass of a step
 (:func:`slabsph.integrate.close_step`) against NumPy, over several parallel chunks: the
 limits as the formulas of SPEC section 5, the viscosity switch as an RK4 integration of its
-rate equation."""
+rate equation. The minima also at a size below :data:`slabsph.arrays.SERIAL_BELOW`, where they
+loop on the calling thread."""
 
 import types
 
@@ -13,6 +14,7 @@ from slabsph.integrate import close_step
 from slabsph.timestep import CHUNK, cooling_timestep, ion_timestep, neutral_timestep
 
 N = 2 * CHUNK + 5
+SIZES = [arrays.SERIAL_BELOW - 1, N]
 COURANT = 0.3
 BETA_OVER_ALPHA = 2.0
 
@@ -23,14 +25,14 @@ def _staggered(x):
     return a
 
 
-def _neutrals(seed):
+def _neutrals(seed, n=N):
     rng = np.random.default_rng(seed)
-    ps = types.SimpleNamespace(**{name: _staggered(rng.normal(size=N)) for name in
+    ps = types.SimpleNamespace(**{name: _staggered(rng.normal(size=n)) for name in
                                   ("v", "acc", "v_half", "u_half", "dudt", "divv", "divv_old",
                                    "B")})
     for name, lo, hi in (("h", 0.01, 0.02), ("c", 0.5, 2.0), ("mu_max", 0.0, 1.0),
                          ("rho", 0.5, 3.0), ("alpha", 0.1, 1.0), ("u", 1.0, 2.0)):
-        setattr(ps, name, _staggered(rng.uniform(lo, hi, N)))
+        setattr(ps, name, _staggered(rng.uniform(lo, hi, n)))
     return ps
 
 
@@ -44,9 +46,10 @@ def _want_neutral_limits(ps, paper, field):
     return np.min(ps.h / signal), np.min(ps.h / np.abs(ps.acc))
 
 
+@pytest.mark.parametrize("n", SIZES)
 @pytest.mark.parametrize("paper,field", [(False, False), (False, True), (True, False)])
-def test_neutral_timestep_matches_numpy(paper, field):
-    ps = _neutrals(1)
+def test_neutral_timestep_matches_numpy(paper, field, n):
+    ps = _neutrals(1, n)
     cour, accel = _want_neutral_limits(ps, paper, field)
     want = COURANT * min(cour, np.sqrt(accel))
     got = neutral_timestep("paper" if paper else "physical", COURANT, ps.h, ps.v, ps.c, ps.acc,
@@ -54,12 +57,13 @@ def test_neutral_timestep_matches_numpy(paper, field):
     assert abs(got / want - 1.0) < 1e-14, f"dt {got!r}, NumPy {want!r}"
 
 
+@pytest.mark.parametrize("n", SIZES)
 @pytest.mark.parametrize("criteria", ["paper", "physical"])
-def test_ion_and_cooling_limits_match_numpy(criteria):
+def test_ion_and_cooling_limits_match_numpy(criteria, n):
     rng = np.random.default_rng(2)
-    ions = types.SimpleNamespace(**{name: _staggered(rng.uniform(0.5, 1.5, N)) for name in
+    ions = types.SimpleNamespace(**{name: _staggered(rng.uniform(0.5, 1.5, n)) for name in
                                     ("h", "h_x", "rho_i", "rho_n", "c")},
-                                 B=_staggered(rng.normal(size=N)), v=_staggered(rng.normal(size=N)))
+                                 B=_staggered(rng.normal(size=n)), v=_staggered(rng.normal(size=n)))
     hh = np.minimum(ions.h, ions.h_x)
     if criteria == "paper":
         signal = np.minimum(np.min(hh / (np.abs(ions.B) / np.sqrt(ions.rho_i))),
@@ -71,7 +75,7 @@ def test_ion_and_cooling_limits_match_numpy(criteria):
     got = ion_timestep(criteria, COURANT, ions, 3.0)
     assert abs(got / want - 1.0) < 1e-14, f"ion dt {got!r}, NumPy {want!r}"
 
-    u, cool, heat_cr, heat_ad, beta = (_staggered(rng.uniform(0.5, 1.5, N)) for _ in range(5))
+    u, cool, heat_cr, heat_ad, beta = (_staggered(rng.uniform(0.5, 1.5, n)) for _ in range(5))
     scale = np.maximum(np.abs(cool - heat_cr - heat_ad), np.abs(beta * cool))
     want = COURANT * np.min(u / scale)
     got = cooling_timestep(COURANT, u, cool, heat_cr, heat_ad, True, beta)
