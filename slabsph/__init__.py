@@ -14,5 +14,8 @@ __version__ = "0.1.0"
 from .config import ConfigError, load_config  # noqa: E402
 from .output import read_ev, read_snapshot  # noqa: E402
 from .simulation import Simulation  # noqa: E402
+from . import kernel_cache  # noqa: E402
+
+kernel_cache.refresh()     # (before any kernel runs: a cached caller may hold a callee's old code)
 
 __all__ = ["ConfigError", "Simulation", "load_config", "read_snapshot", "read_ev", "__version__"]
