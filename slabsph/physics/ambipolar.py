@@ -554,7 +554,9 @@ def ion_masses_and_field(h, eta, rho_n, law, phi, field_from_flux, rho_i, m, B):
     ``m_a = rho_i,a V_a`` with the number-density volume ``V_a = h_a / eta``; and the field
     the ion's flux gives, ``B_a = phi_a / V_a``; without ``field_from_flux`` (eq. 14
     integrates B) the flux follows the field, ``phi_a = B_a V_a``. (Parallel at any size:
-    its serial loop ran 6x slower than one thread's parallel region at 5000 ions.)"""
+    with the arguments of the seed slab at N = 1e4, its serial loop ran 6x slower than one
+    thread's parallel region, 73 against 12 us; on random arrays it ran as fast. Not
+    understood.)"""
     for a in prange(h.shape[0]):
         vol = h[a] / eta
         r = ion_density_at(rho_n[a], law)

@@ -36,8 +36,10 @@ def test_element_wise_array_helpers(n):
     c = a.copy()
     increase(c, b)
     _exact("increase", c, a + b)
-    b[n // 3] = 7.0
-    assert largest((a, b)) == 7.0 == np.max(np.concatenate((a, b)))
+    b[-1] = 7.0                  # (two arrays of n elements in all: the same side of the threshold)
+    pair = (a[: n // 2], b[n // 2:])
+    got, want = largest(pair), np.max(np.concatenate(pair))
+    assert got == want == 7.0, f"largest {got}, NumPy {want}"
     z = np.sort(a)
     assert is_sorted(z)
     z[n // 2], z[n // 2 + 1] = z[n // 2 + 1], z[n // 2] + 1e-3
