@@ -37,7 +37,7 @@ import numpy as np
 from numba import njit, prange
 
 from .. import vecmath
-from ..arrays import SERIAL_BELOW, range_max
+from ..arrays import range_max
 from ..kernels import (FASTMATH, FASTMATH_NO_FMA, NORM_1D, SUPPORT, h_terms_from_moments,
                        m4_dshape_masked, m4_h_moments, m4_h_moments_masked)
 from ..neighbours import offsets_cover
@@ -293,7 +293,8 @@ def _solve_walks(z, m, v, first, i0, i1, eta, accept, max_iter, h, rho, omega, d
 
 
 @njit(cache=True, parallel=True)
-def density_h_kernel(z, m, v, first, last, eta, tol, max_iter, h, rho, omega, divv, n_iter):
+def density_h_kernel(z, m, v, first, last, eta, tol, max_iter, h, rho, omega, divv, n_iter,
+                     pressure=None):
     """Solve ``rho_i = sum_j m_j W(z_ij, h_i)`` with ``h_i = eta m_i / rho_i`` (eq. 3).
 
     ``z, m, v`` are extended (ghosts included) with the real particles in ``[first, last)``;
@@ -320,12 +321,21 @@ def density_h_kernel(z, m, v, first, last, eta, tol, max_iter, h, rho, omega, di
     one by one (:func:`_solve_walk`). ``n_iter`` counts the passes and walks (-1: no
     convergence). Returns the number of particles that failed and the largest ``h`` (NaN
     if any is NaN; found chunk by chunk, while the chunk's ``h`` are in cache).
+
+    ``pressure``, if given, is the tuple of :func:`_pressure_terms_range`'s arguments after
+    ``rho, omega, h``: each chunk's pressure terms follow its density solve, while its
+    ``rho, omega, h`` are in cache. (As a pass of their own they read and wrote nine arrays
+    in memory: at N = 1e6 on 2 threads 2.0 ms, against 1.3 ms here; on 1 thread the same
+    2.8 ms either way, bound by the divisions and the square root.)
     """
     accept = 0.5 * tol ** (1.0 / 3.0)
     n_chunks = (last - first + SWEEP_CHUNK - 1) // SWEEP_CHUNK
     # (np.empty and explicit loops: np.zeros and .sum() would be parallel regions of their own)
     failed = np.empty(max(n_chunks, 1), dtype=np.int64)
     h_max = np.empty(max(n_chunks, 1))
+    if pressure is not None:       # (a parallel loop takes no tuple made in its function)
+        (u, gamma, isothermal, cs2_iso, ideal_mhd, b_per_rho, B, p_ext, p, c, p_force, p_gas,
+         hinv, gas_term) = pressure
     for ch in prange(n_chunks):
         i0 = first + ch * SWEEP_CHUNK
         i1 = min(i0 + SWEEP_CHUNK, last)
@@ -349,6 +359,10 @@ def density_h_kernel(z, m, v, first, last, eta, tol, max_iter, h, rho, omega, di
         failed[ch] = _solve_walks(z, m, v, first, i0, i1, eta, accept, max_iter, h, rho, omega,
                                   divv, n_iter)
         h_max[ch] = range_max(h, i0 - first, i1 - first)
+        if pressure is not None:
+            _pressure_terms_range(i0 - first, i1 - first, rho, omega, h, u, gamma, isothermal,
+                                  cs2_iso, ideal_mhd, b_per_rho, B, p_ext, p, c, p_force, p_gas,
+                                  hinv, gas_term)
     total = 0
     for ch in range(n_chunks):
         total += failed[ch]
@@ -356,10 +370,10 @@ def density_h_kernel(z, m, v, first, last, eta, tol, max_iter, h, rho, omega, di
 
 
 @njit(cache=True, inline="always")
-def _pressure_terms_at(i, rho, u, omega, h, eos, ideal_mhd, b_per_rho, B, p_ext, p, c, hinv):
-    """Particle ``i`` of :func:`pressure_terms`: stores ``p, c, B, 1/h`` and returns the
+def _pressure_terms_at(i, rho, u, omega, h, gamma, isothermal, cs2_iso, ideal_mhd, b_per_rho, B,
+                       p_ext, p, c, hinv):
+    """Particle ``i`` of :func:`_pressure_terms_range`: stores ``p, c, B, 1/h`` and returns the
     momentum and first-law terms."""
-    gamma, isothermal, cs2_iso = eos
     p_i, c[i] = pressure_and_sound_speed_at(rho[i], u[i], gamma, isothermal, cs2_iso)
     p[i] = p_i
     inv = 1.0 / (omega[i] * rho[i] * rho[i])
@@ -372,38 +386,55 @@ def _pressure_terms_at(i, rho, u, omega, h, eos, ideal_mhd, b_per_rho, B, p_ext,
     return (p_i + p_mag - p_ext) * inv, p_i * inv
 
 
-@njit(cache=True, parallel=True, error_model="numpy")
-def pressure_terms(rho, u, omega, h, eos, ideal_mhd, b_per_rho, B, p_ext, p, c, p_force_term,
-                   p_gas_term, hinv, gas_term):
-    """What the force sweep needs of every particle, once its density is known: ``p`` and
-    ``c`` (:func:`slabsph.physics.eos.pressure_and_sound_speed_at`, ``eos = (gamma,
-    isothermal, cs2_iso)``), the frozen-in field ``B = (B/rho) rho`` (``ideal_mhd``),
+@njit(cache=True, inline="always")
+def _pressure_terms_range(i0, i1, rho, omega, h, u, gamma, isothermal, cs2_iso, ideal_mhd,
+                          b_per_rho, B, p_ext, p, c, p_force_term, p_gas_term, hinv, gas_term):
+    """What the force sweep needs of the particles ``[i0, i1)``, once their densities are
+    known: ``p`` and ``c`` (:func:`slabsph.physics.eos.pressure_and_sound_speed_at`), the
+    frozen-in field ``B = (B/rho) rho`` (``ideal_mhd``, which implies ``gas_term``),
     ``(p + B^2/2 - P_ext) / (Omega rho^2)`` (momentum, eq. 12), ``p / (Omega rho^2)`` (first
     law; written ``gas_term``, else it is the first, and ``p_gas_term`` is not touched) and
-    ``1 / h``.
+    ``1 / h``. Part of :func:`density_h_kernel`'s sweep.
 
-    Two loops, not one with a condition on the store: LLVM checks at run time that the
-    arrays a vectorised loop stores to do not overlap those it reads, over the whole loop's
-    range, whether the store happens or not, and runs its scalar version where they may.
-    Serial below :data:`slabsph.arrays.SERIAL_BELOW` particles."""
-    n = rho.shape[0]
-    serial = n < SERIAL_BELOW
-    if gas_term and serial:
-        for i in range(n):
-            p_force_term[i], p_gas_term[i] = _pressure_terms_at(
-                i, rho, u, omega, h, eos, ideal_mhd, b_per_rho, B, p_ext, p, c, hinv)
-    elif gas_term:
-        for i in prange(n):
-            p_force_term[i], p_gas_term[i] = _pressure_terms_at(
-                i, rho, u, omega, h, eos, ideal_mhd, b_per_rho, B, p_ext, p, c, hinv)
-    elif serial:
-        for i in range(n):
-            p_force_term[i] = _pressure_terms_at(i, rho, u, omega, h, eos, ideal_mhd, b_per_rho,
-                                                 B, p_ext, p, c, hinv)[0]
+    One loop per case (:func:`_pressure_loops`, once per equation of state), each with its
+    flags constant: inside the density sweep LLVM did not split the loop by case itself,
+    and the loop computed both equations of state (two square roots, 3.5 ns per particle
+    against 2 ns; the divisions and square roots bound it)."""
+    if isothermal:
+        _pressure_loops(i0, i1, rho, omega, h, u, gamma, True, cs2_iso, ideal_mhd, b_per_rho,
+                        B, p_ext, p, c, p_force_term, p_gas_term, hinv, gas_term)
     else:
-        for i in prange(n):
-            p_force_term[i] = _pressure_terms_at(i, rho, u, omega, h, eos, ideal_mhd, b_per_rho,
-                                                 B, p_ext, p, c, hinv)[0]
+        _pressure_loops(i0, i1, rho, omega, h, u, gamma, False, cs2_iso, ideal_mhd, b_per_rho,
+                        B, p_ext, p, c, p_force_term, p_gas_term, hinv, gas_term)
+
+
+@njit(cache=True, inline="always")
+def _pressure_loops(i0, i1, rho, omega, h, u, gamma, isothermal, cs2_iso, ideal_mhd, b_per_rho,
+                    B, p_ext, p, c, p_force_term, p_gas_term, hinv, gas_term):
+    """:func:`_pressure_terms_range` for one equation of state (``isothermal`` a constant).
+
+    Not one loop with conditions on the stores: LLVM checks at run time that the arrays a
+    vectorised loop stores to do not overlap those it reads, over the whole loop's range,
+    whether the store happens or not, and runs its scalar version where they may."""
+    # (unsigned indices: no wrap-around test of a negative index, so the loops vectorise)
+    if ideal_mhd:                  # (then gas_term too)
+        for i_ in range(i0, i1):
+            i = np.uintp(i_)
+            p_force_term[i], p_gas_term[i] = _pressure_terms_at(
+                i, rho, u, omega, h, gamma, isothermal, cs2_iso, True, b_per_rho, B, p_ext, p,
+                c, hinv)
+    elif gas_term:
+        for i_ in range(i0, i1):
+            i = np.uintp(i_)
+            p_force_term[i], p_gas_term[i] = _pressure_terms_at(
+                i, rho, u, omega, h, gamma, isothermal, cs2_iso, False, b_per_rho, B, p_ext, p,
+                c, hinv)
+    else:
+        for i_ in range(i0, i1):
+            i = np.uintp(i_)
+            p_force_term[i] = _pressure_terms_at(
+                i, rho, u, omega, h, gamma, isothermal, cs2_iso, False, b_per_rho, B, p_ext, p,
+                c, hinv)[0]
 
 
 @njit(cache=True, inline="always", fastmath=FASTMATH)

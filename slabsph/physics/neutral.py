@@ -1,8 +1,8 @@
 """Derivative evaluation of the neutral fluid: one place for the order of the sweeps.
 
-sort -> ghosts -> density and h (eq. 3) -> equation of state, magnetic and pressure terms
--> pressure, viscosity and energy sums (eq. 12, SPEC section 3) -> boundary-band
-extrapolation (free slab) -> slab gravity (eq. 17).
+sort -> ghosts -> density and h (eq. 3), and in the same sweep the equation of state,
+magnetic and pressure terms -> pressure, viscosity and energy sums (eq. 12, SPEC section 3)
+-> boundary-band extrapolation (free slab) -> slab gravity (eq. 17).
 
 The extended (ghost-padded) copies live in work arrays that are reused from step to
 step, each filled for all its fields in one pass (:meth:`GhostLayout.fill`).
@@ -142,7 +142,8 @@ class NeutralHydro:
                                    self._work.many(("z", "v", "m"), n_ext))
             failed, h_max = hydro.density_h_kernel(z, m, v, lay.first, lay.last, prm.eta,
                                                    prm.h_tol, prm.h_max_iter, ps.h, ps.rho,
-                                                   ps.omega, ps.divv, ps.h_iter)
+                                                   ps.omega, ps.divv, ps.h_iter,
+                                                   self._pressure_outputs(ps, lay))
             if SUPPORT * h_max < width:
                 break
             width = 1.25 * SUPPORT * h_max
@@ -156,28 +157,27 @@ class NeutralHydro:
         self.layout = lay
         self.h_max = h_max
         self._extended_zvm = (z, v, m)
-        self._pressure_terms(ps, lay)
+        if not self.ideal_mhd and ps.B is not self._zero_B:
+            ps.B[:] = 0.0                  # no field: zeroed once per array, not every step
+            self._zero_B = ps.B
 
-    def _pressure_terms(self, ps, lay) -> None:
-        """The equation of state, the frozen-in field (ideal MHD) and the pressure terms of the
-        force sweep (:func:`slabsph.physics.hydro.pressure_terms`), these straight into the
-        real slots of their extended arrays. Without a field or an external pressure the
-        momentum and the first law take the same term, one array."""
+    def _pressure_outputs(self, ps, lay) -> tuple:
+        """The arguments with which the density sweep also computes the equation of state,
+        the frozen-in field (ideal MHD) and the pressure terms of the force sweep
+        (:func:`slabsph.physics.hydro._pressure_terms_range`), these straight into the real
+        slots of their extended arrays, kept for :meth:`forces`. Without a field or an
+        external pressure the momentum and the first law take the same term, one array."""
         n_ext = lay.n_ext
         p_force, hinv = self._work.many(("p_force_ext", "hinv_ext"), n_ext)
         gas_term = self.ideal_mhd or self.p_ext != 0.0
         p_gas = self._work.get("p_gas_ext", n_ext) if gas_term else p_force
         real = slice(lay.first, lay.last)
+        self._extended_pressure = (p_force, p_gas, hinv)
         # (not p_force twice: an output that overlaps another fails LLVM's run-time overlap
         # check, and the loop runs its scalar version, 6.8x slower at N = 1e6)
-        hydro.pressure_terms(ps.rho, ps.u, ps.omega, ps.h, self.eos.kernel_constants,
-                             self.ideal_mhd, ps.b_per_rho, ps.B, self.p_ext, ps.p, ps.c,
-                             p_force[real], p_gas[real] if gas_term else _NO_ARRAY, hinv[real],
-                             gas_term)
-        if not self.ideal_mhd and ps.B is not self._zero_B:
-            ps.B[:] = 0.0                  # no field: zeroed once per array, not every step
-            self._zero_B = ps.B
-        self._extended_pressure = (p_force, p_gas, hinv)
+        return (ps.u, *self.eos.kernel_constants, self.ideal_mhd, ps.b_per_rho, ps.B,
+                self.p_ext, ps.p, ps.c, p_force[real], p_gas[real] if gas_term else _NO_ARRAY,
+                hinv[real], gas_term)
 
     # -- forces --------------------------------------------------------------------
     def forces(self, ps) -> None:

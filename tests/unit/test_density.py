@@ -107,3 +107,54 @@ def test_vectorised_and_walked_solves_satisfy_eq3():
         worst["divv"] = max(worst["divv"], abs(divv[k] + s_d / (omega_d * rho_d)) / scale_divv)
     for name, err in worst.items():
         assert err < 1e-8, f"{name}: largest error against a direct sum at the solved h {err:.2e}"
+
+
+@pytest.mark.parametrize("isothermal", [False, True])
+@pytest.mark.parametrize("case", ["plain", "external_pressure", "ideal_mhd"])
+def test_pressure_terms_in_the_density_sweep(case, isothermal):
+    """The equation of state and the force sweep's pressure terms, computed chunk by chunk
+    inside the density sweep (``pressure=``), against NumPy formulas of the solved density:
+    each of the six loops the sweep compiles (three cases, two equations of state), over
+    chunks that take the vectorised pass and chunks that walk, with the same ``h, rho``
+    as the solve without them."""
+    from slabsph.physics.hydro import SWEEP_CHUNK, density_h_kernel
+
+    n = 5 * SWEEP_CHUNK + 2 * GHOSTS
+    z, m, v, guess, h_ref, (rho_ref, _, _), _, _ = _solve_random_set(n)
+    k = n - 2 * GHOSTS
+    rng = np.random.default_rng(11)
+    u = rng.uniform(0.5, 2.0, k)
+    b_per_rho = rng.uniform(0.1, 1.0, k)
+    gamma, cs2_iso = 1.4, 0.7
+    p_ext = 0.0 if case == "plain" else 0.3
+    ideal_mhd, gas_term = case == "ideal_mhd", case != "plain"
+    h, rho, omega, divv = guess.copy(), np.empty(k), np.empty(k), np.empty(k)
+    n_iter = np.empty(k, dtype=np.int64)
+    B, p, c, p_force, p_gas, hinv = (np.full(k, np.nan) for _ in range(6))
+    B_before = B.copy()
+    pressure = (u, gamma, isothermal, cs2_iso, ideal_mhd, b_per_rho, B, p_ext, p, c, p_force,
+                p_gas if gas_term else np.empty(0), hinv, gas_term)
+    failed, _ = density_h_kernel(z, m, v, GHOSTS, n - GHOSTS, 1.2, 1e-8, 60, h, rho, omega,
+                                 divv, n_iter, pressure)
+    assert failed == 0
+    assert np.array_equal(h, h_ref) and np.array_equal(rho, rho_ref), \
+        "the density solve changed with the pressure terms"
+    p_want = cs2_iso * rho if isothermal else (gamma - 1.0) * rho * u
+    c_want = np.full(k, np.sqrt(cs2_iso)) if isothermal else np.sqrt(gamma * (gamma - 1.0) * u)
+    B_want = b_per_rho * rho if ideal_mhd else B_before
+    p_mag = 0.5 * B_want ** 2 if ideal_mhd else 0.0
+    inv = 1.0 / (omega * rho * rho)
+    checks = {"p": (p, p_want), "c": (c, c_want), "1/h": (hinv, 1.0 / h),
+              "momentum term": (p_force, (p_want + p_mag - p_ext) * inv)}
+    if gas_term:
+        checks["first-law term"] = (p_gas, p_want * inv)
+    for name, (got, want) in checks.items():
+        err = np.max(np.abs(got / want - 1.0))
+        assert err < 1e-14, f"{name}: largest relative error {err:.2e} ({case}, isothermal {isothermal})"
+    if ideal_mhd:
+        err = np.max(np.abs(B / B_want - 1.0))
+        assert err < 1e-14, f"B: largest relative error {err:.2e}"
+    else:
+        assert np.all(np.isnan(B)), "B written without ideal MHD"
+    if not gas_term:
+        assert np.all(np.isnan(p_gas)), "the first-law term written where it is the momentum one"
