@@ -325,8 +325,8 @@ def density_h_kernel(z, m, v, first, last, eta, tol, max_iter, h, rho, omega, di
     ``pressure``, if given, is the tuple of :func:`_pressure_terms_range`'s arguments after
     ``rho, omega, h``: each chunk's pressure terms follow its density solve, while its
     ``rho, omega, h`` are in cache. (As a pass of their own they read and wrote nine arrays
-    in memory: at N = 1e6 on 2 threads 2.0 ms, against 1.3 ms here; on 1 thread the same
-    2.8 ms either way, bound by the divisions and the square root.)
+    in memory. At N = 1e6 on 2 threads they added 2.36 ms to the solve, here 1.45 ms; on 1
+    thread, where the divisions and the square root bound them, 2.95 ms and here 3.37 ms.)
     """
     accept = 0.5 * tol ** (1.0 / 3.0)
     n_chunks = (last - first + SWEEP_CHUNK - 1) // SWEEP_CHUNK
@@ -398,8 +398,8 @@ def _pressure_terms_range(i0, i1, rho, omega, h, u, gamma, isothermal, cs2_iso, 
 
     One loop per case (:func:`_pressure_loops`, once per equation of state), each with its
     flags constant: inside the density sweep LLVM did not split the loop by case itself,
-    and the loop computed both equations of state (two square roots, 3.5 ns per particle
-    against 2 ns; the divisions and square roots bound it)."""
+    and the loop computed both equations of state (two square roots: 3.7 ns per particle
+    against 2.0 at N = 1e5 on 1 thread; the divisions and square roots bound it)."""
     if isothermal:
         _pressure_loops(i0, i1, rho, omega, h, u, gamma, True, cs2_iso, ideal_mhd, b_per_rho,
                         B, p_ext, p, c, p_force_term, p_gas_term, hinv, gas_term)
