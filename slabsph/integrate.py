@@ -11,9 +11,10 @@ their arithmetic.
   step for the rate evaluation (as Phantom does), then the closing half kick.
 * ``euler``: the paper's first-order scheme, ``z += dt v``, ``v += dt a``, ``u += dt du/dt``.
 
-Both also advance the smoothing length as the initial guess of the next density solve,
-``dh/dt = h div v`` (``h rho`` is constant per particle in 1D, eq. 3), so that the
-h-rho iteration usually needs a single neighbour walk. Each stage is one fused Numba
+The density solve that follows either opening starts from ``h`` advanced over the step,
+``dh/dt = h div v`` (:func:`slabsph.physics.hydro.predicted_h`), chunk by chunk inside
+its sweep rather than in the opening pass (at N = 1e6 that pass is bound by memory, and
+``h`` and ``div v`` were three of its thirteen streams). Each stage is one fused Numba
 loop over the particles.
 """
 
@@ -33,14 +34,7 @@ from .timestep import (CHUNK, alfven_speed, keep_larger, limits_from_rates, neut
 
 
 @njit(cache=True, inline="always")
-def _predict_h(h, divv, dt):
-    """``h exp(dt div v)`` to first order, kept within a factor of 2."""
-    f = 1.0 + dt * divv
-    return h * min(max(f, 0.5), 2.0)
-
-
-@njit(cache=True, inline="always")
-def _kick_drift_at(i, z, v, acc, v_half, u, dudt, u_half, h, divv, dt, evolve_u):
+def _kick_drift_at(i, z, v, acc, v_half, u, dudt, u_half, dt, evolve_u):
     half = 0.5 * dt
     vh = v[i] + half * acc[i]
     v_half[i] = vh
@@ -50,40 +44,38 @@ def _kick_drift_at(i, z, v, acc, v_half, u, dudt, u_half, h, divv, dt, evolve_u)
         uh = u[i] + half * dudt[i]
         u_half[i] = uh
         u[i] = uh + half * dudt[i]
-    h[i] = _predict_h(h[i], divv[i], dt)
 
 
 @njit(cache=True, parallel=True, error_model="numpy")
-def _kick_drift(z, v, acc, v_half, u, dudt, u_half, h, divv, dt, evolve_u):
+def _kick_drift(z, v, acc, v_half, u, dudt, u_half, dt, evolve_u):
     """Leapfrog opening half kick, drift, and the predicted end-of-step ``v`` and ``u``
     (serial below :data:`slabsph.arrays.SERIAL_BELOW` particles, as the loops below)."""
     n = z.shape[0]
     if n < SERIAL_BELOW:
         for i in range(n):
-            _kick_drift_at(i, z, v, acc, v_half, u, dudt, u_half, h, divv, dt, evolve_u)
+            _kick_drift_at(i, z, v, acc, v_half, u, dudt, u_half, dt, evolve_u)
     else:
         for i in prange(n):
-            _kick_drift_at(i, z, v, acc, v_half, u, dudt, u_half, h, divv, dt, evolve_u)
+            _kick_drift_at(i, z, v, acc, v_half, u, dudt, u_half, dt, evolve_u)
 
 
 @njit(cache=True, inline="always")
-def _euler_at(i, z, v, acc, u, dudt, h, divv, dt, evolve_u):
+def _euler_at(i, z, v, acc, u, dudt, dt, evolve_u):
     z[i] += dt * v[i]
     v[i] += dt * acc[i]
     if evolve_u:
         u[i] += dt * dudt[i]
-    h[i] = _predict_h(h[i], divv[i], dt)
 
 
 @njit(cache=True, parallel=True, error_model="numpy")
-def _euler_update(z, v, acc, u, dudt, h, divv, dt, evolve_u):
+def _euler_update(z, v, acc, u, dudt, dt, evolve_u):
     n = z.shape[0]
     if n < SERIAL_BELOW:
         for i in range(n):
-            _euler_at(i, z, v, acc, u, dudt, h, divv, dt, evolve_u)
+            _euler_at(i, z, v, acc, u, dudt, dt, evolve_u)
     else:
         for i in prange(n):
-            _euler_at(i, z, v, acc, u, dudt, h, divv, dt, evolve_u)
+            _euler_at(i, z, v, acc, u, dudt, dt, evolve_u)
 
 
 @njit(cache=True, inline="always")
@@ -246,11 +238,11 @@ def close_step(ps, dt: float, kick: bool, evolve_u: bool, have_history: bool, sw
 
 
 def _leapfrog_open(ps, dt: float, evolve_u: bool) -> None:
-    _kick_drift(ps.z, ps.v, ps.acc, ps.v_half, ps.u, ps.dudt, ps.u_half, ps.h, ps.divv, dt, evolve_u)
+    _kick_drift(ps.z, ps.v, ps.acc, ps.v_half, ps.u, ps.dudt, ps.u_half, dt, evolve_u)
 
 
 def _euler_open(ps, dt: float, evolve_u: bool) -> None:
-    _euler_update(ps.z, ps.v, ps.acc, ps.u, ps.dudt, ps.h, ps.divv, dt, evolve_u)
+    _euler_update(ps.z, ps.v, ps.acc, ps.u, ps.dudt, dt, evolve_u)
 
 
 @dataclass(frozen=True)

@@ -157,10 +157,12 @@ class Simulation:
     # -- physics ---------------------------------------------------------------------
     def evaluate(self, ps: ParticleSet) -> None:
         """Every rate of both species at their current positions, velocities, energies."""
+        # the neutrals have moved by the step in progress (none between steps, or frozen)
+        guess_dt = 0.0 if self.cfg.particles.freeze_neutrals else self._step_dt
         if self.twofluid is None:
-            self.hydro.evaluate(ps)
+            self.hydro.evaluate(ps, guess_dt=guess_dt)
         else:
-            self.hydro.evaluate(ps, coupling=self._couple_ions)
+            self.hydro.evaluate(ps, coupling=self._couple_ions, guess_dt=guess_dt)
 
     def _couple_ions(self, ps, layout):
         if self._sts_pending is not None:

@@ -292,14 +292,24 @@ def _solve_walks(z, m, v, first, i0, i1, eta, accept, max_iter, h, rho, omega, d
     return bad
 
 
+@njit(cache=True, inline="always")
+def predicted_h(h, divv, dt):
+    """The density solve's initial guess after a step of ``dt``: ``h exp(dt div v)`` to first
+    order (``dh/dt = h div v``, as ``h rho`` is constant per particle in 1D, eq. 3), kept
+    within a factor of 2."""
+    f = 1.0 + dt * divv
+    return h * min(max(f, 0.5), 2.0)
+
+
 @njit(cache=True, parallel=True)
 def density_h_kernel(z, m, v, first, last, eta, tol, max_iter, h, rho, omega, divv, n_iter,
-                     pressure=None):
+                     guess_dt=0.0, pressure=None):
     """Solve ``rho_i = sum_j m_j W(z_ij, h_i)`` with ``h_i = eta m_i / rho_i`` (eq. 3).
 
     ``z, m, v`` are extended (ghosts included) with the real particles in ``[first, last)``;
     the outputs are indexed by real particle (``i - first``). ``h`` holds the initial
-    guesses on entry and the solution on exit.
+    guesses on entry and the solution on exit; with ``guess_dt > 0`` each chunk first
+    advances its guesses over that step with the ``div v`` on entry (:func:`predicted_h`).
 
     The root of ``f(h) = rho(h) - eta m / h`` is found by Halley's method (cubic
     convergence; ``f, f', f''`` all come from one walk over the neighbours), which also
@@ -341,6 +351,9 @@ def density_h_kernel(z, m, v, first, last, eta, tol, max_iter, h, rho, omega, di
         i1 = min(i0 + SWEEP_CHUNK, last)
         for i in range(i0, i1):
             n_iter[i - first] = 0
+        if guess_dt > 0.0:
+            for k in range(i0 - first, i1 - first):
+                h[k] = predicted_h(h[k], divv[k], guess_dt)
         for n_pass in range(1, VECTOR_PASSES + 1):
             lo, hi, width = _offset_range(z, h, first, i0, i1, False, z, z)
             if width == 2:

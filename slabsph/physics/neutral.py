@@ -84,13 +84,14 @@ class NeutralHydro:
         self._zero_grav = None             # the same for the gravity, with G = 0
         self._work = arrays.WorkBuffers()
 
-    def evaluate(self, ps, coupling=None) -> None:
+    def evaluate(self, ps, coupling=None, guess_dt: float = 0.0) -> None:
         """Every rate of the neutrals at their current positions, velocities, energies.
 
         ``coupling(ps, layout)``, if given, runs after the densities and returns an extra
         acceleration (the ion-neutral drag) added before the boundary extrapolation.
+        ``guess_dt``: the step the neutrals have just taken (see :meth:`density`).
         """
-        self.density(ps, with_h_x=coupling is not None)
+        self.density(ps, with_h_x=coupling is not None, guess_dt=guess_dt)
         extra = coupling(ps, self.layout) if coupling is not None else None
         self.forces(ps)
         if extra is not None:
@@ -119,10 +120,14 @@ class NeutralHydro:
                               sources=sources)
 
     # -- density -------------------------------------------------------------------
-    def density(self, ps, with_h_x: bool = True) -> None:
+    def density(self, ps, with_h_x: bool = True, guess_dt: float = 0.0) -> None:
         """Summation density and h of every particle, plus grad-h factor and div v. The
         ghost layer covers the supports of ``h`` and, ``with_h_x`` (the ions' sums use this
-        layout), of ``h_x``."""
+        layout), of ``h_x``. The solve starts from the stored ``h``, advanced with the
+        stored ``div v`` over ``guess_dt`` (the step the particles have just moved; 0: as
+        stored) by :func:`slabsph.physics.hydro.predicted_h`. The layer is sized from the
+        stored ``h`` with a margin of 1.25; where the solved ``h`` outgrows it, the solve is
+        repeated in a wider layer, from that solution."""
         # (no layer, so no widest support, at free ends: the loop ends after one solve)
         ghosts = self.boundary.has_ghosts
         supports = ((ps.h, ps.h_x) if with_h_x else (ps.h,)) if ghosts else ()
@@ -130,7 +135,7 @@ class NeutralHydro:
         ps.sort_by_position(in_order)
         width = 1.25 * SUPPORT * widest if ghosts else np.inf
         prm = self.params
-        for _attempt in range(8):
+        for attempt in range(8):
             if self.boundary.has_ghosts and width >= self.boundary.length:
                 i = int(np.argmax(ps.h))
                 raise SmoothingLengthError(
@@ -143,6 +148,7 @@ class NeutralHydro:
             failed, h_max = hydro.density_h_kernel(z, m, v, lay.first, lay.last, prm.eta,
                                                    prm.h_tol, prm.h_max_iter, ps.h, ps.rho,
                                                    ps.omega, ps.divv, ps.h_iter,
+                                                   guess_dt if attempt == 0 else 0.0,
                                                    self._pressure_outputs(ps, lay))
             if SUPPORT * h_max < width:
                 break

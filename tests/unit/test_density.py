@@ -135,7 +135,7 @@ def test_pressure_terms_in_the_density_sweep(case, isothermal):
     pressure = (u, gamma, isothermal, cs2_iso, ideal_mhd, b_per_rho, B, p_ext, p, c, p_force,
                 p_gas if gas_term else np.empty(0), hinv, gas_term)
     failed, _ = density_h_kernel(z, m, v, GHOSTS, n - GHOSTS, 1.2, 1e-8, 60, h, rho, omega,
-                                 divv, n_iter, pressure)
+                                 divv, n_iter, pressure=pressure)
     assert failed == 0
     assert np.array_equal(h, h_ref) and np.array_equal(rho, rho_ref), \
         "the density solve changed with the pressure terms"
@@ -158,3 +158,33 @@ def test_pressure_terms_in_the_density_sweep(case, isothermal):
         assert np.all(np.isnan(B)), "B written without ideal MHD"
     if not gas_term:
         assert np.all(np.isnan(p_gas)), "the first-law term written where it is the momentum one"
+
+
+def test_guess_advanced_inside_the_sweep():
+    """``guess_dt``: each chunk advances its guesses by ``h (1 + dt div v)`` (clipped to a
+    factor of 2, so that the chunks that walk see a guess 2x too wide) before it solves;
+    the solution is the same bits as the solve of the guesses advanced with NumPy, and
+    ``guess_dt = 0`` leaves the guesses as given (even with a NaN ``div v`` on entry)."""
+    from slabsph.physics.hydro import SWEEP_CHUNK, density_h_kernel
+
+    n = 5 * SWEEP_CHUNK + 2 * GHOSTS
+    z, m, v, guess, _, _, _, _ = _solve_random_set(n)
+    k = n - 2 * GHOSTS
+    dt = 0.05
+    divv_in = np.random.default_rng(3).normal(0.0, 1e-3, k)
+    divv_in[SWEEP_CHUNK + 3] = 100.0              # clipped: the guess doubles, and walks
+    advanced = guess * np.clip(1.0 + dt * divv_in, 0.5, 2.0)
+    runs = {}
+    for name, h0, divv0, gdt in (("in the sweep", guess, divv_in, dt),
+                                 ("advanced with NumPy", advanced, np.full(k, np.nan), 0.0)):
+        h, out = h0.copy(), (np.empty(k), np.empty(k), divv0.copy())
+        n_iter = np.empty(k, dtype=np.int64)
+        failed, _ = density_h_kernel(z, m, v, GHOSTS, n - GHOSTS, 1.2, 1e-8, 60, h, *out,
+                                     n_iter, gdt)
+        assert failed == 0, f"{name}: {failed} particles failed"
+        runs[name] = (h, *out, n_iter)
+    for label, a, b in zip(("h", "rho", "omega", "div v", "walks"), *runs.values()):
+        assert np.array_equal(a, b), \
+            f"{label}: largest difference {np.max(np.abs(a - b)):.3e} between the two guesses"
+    walks = runs["in the sweep"][4]
+    assert walks[SWEEP_CHUNK + 3] >= 2, f"the doubled guess took {walks[SWEEP_CHUNK + 3]} walks"

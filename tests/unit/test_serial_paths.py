@@ -48,16 +48,14 @@ def test_element_wise_array_helpers(n):
 
 @pytest.mark.parametrize("n", SIZES)
 def test_leapfrog_opening_and_ion_transport(n):
-    z, v, acc, u, dudt, h, divv = _arrays(n, 7, n + 1, -1.0, 1.0)
-    h = np.abs(h) + 0.1
+    z, v, acc, u, dudt = _arrays(n, 5, n + 1, -1.0, 1.0)
     dt = 1e-2
     want_vh, want_uh = v + 0.5 * dt * acc, u + 0.5 * dt * dudt
     want_z, want_v, want_u = z + dt * want_vh, want_vh + 0.5 * dt * acc, want_uh + 0.5 * dt * dudt
-    want_h = h * np.clip(1.0 + dt * divv, 0.5, 2.0)
     v_half, u_half = np.empty(n), np.empty(n)
-    _kick_drift(z, v, acc, v_half, u, dudt, u_half, h, divv, dt, True)
+    _kick_drift(z, v, acc, v_half, u, dudt, u_half, dt, True)
     for name, got, want in (("z", z, want_z), ("v", v, want_v), ("u", u, want_u),
-                            ("v_half", v_half, want_vh), ("h", h, want_h)):
+                            ("v_half", v_half, want_vh)):
         _exact(f"kick-drift {name}", got, want)
 
     zi, vi, B, dBdt = _arrays(n, 4, n + 2, -1.0, 1.0)
