@@ -353,7 +353,7 @@ def density_h_kernel(z, m, v, first, last, eta, tol, max_iter, h, rho, omega, di
             n_iter[i - first] = 0
         if guess_dt > 0.0:
             for k_ in range(i0 - first, i1 - first):
-                k = np.uintp(k_)   # unsigned: no wrap-around test, so the loop vectorises
+                k = np.uintp(k_)   # unsigned, as the sweep's other loops: no wrap-around test
                 h[k] = predicted_h(h[k], divv[k], guess_dt)
         for n_pass in range(1, VECTOR_PASSES + 1):
             lo, hi, width = _offset_range(z, h, first, i0, i1, False, z, z)
