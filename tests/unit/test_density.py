@@ -188,3 +188,33 @@ def test_guess_advanced_inside_the_sweep():
             f"{label}: largest difference {np.max(np.abs(a - b)):.3e} between the two guesses"
     walks = runs["in the sweep"][4]
     assert walks[SWEEP_CHUNK + 3] >= 2, f"the doubled guess took {walks[SWEEP_CHUNK + 3]} walks"
+
+
+@pytest.mark.parametrize("frozen", [False, True])
+def test_the_step_passes_its_dt_to_the_guess(monkeypatch, frozen):
+    """The solve of a step starts from guesses advanced over that step's ``dt`` (the
+    neutrals have just moved by it); the evaluation between steps, and every step with
+    frozen neutrals, from the stored ``h`` (``guess_dt = 0``)."""
+    import slabsph.physics.hydro as hydro
+
+    cfg = slabsph.load_config({
+        "run": {"problem": "soundwave", "t_end": 1.0},
+        "output": {"dir": "unused", "times": [0.0]},
+        "particles": {"n_neutral": 64, "freeze_neutrals": frozen},
+        "boundary": {"kind": "periodic", "zmin": 0.0, "zmax": 1.0},
+    })
+    sim = slabsph.Simulation(cfg)
+    seen = []
+    real = hydro.density_h_kernel
+
+    def spy(*args):
+        seen.append(args[13])          # guess_dt
+        return real(*args)
+
+    monkeypatch.setattr(hydro, "density_h_kernel", spy)
+    steps = [sim.step() for _ in range(3)]
+    want = [0.0] * 3 if frozen else steps
+    assert seen == want, f"guess_dt of the solves {seen}, the steps' dt {steps} (frozen {frozen})"
+    seen.clear()
+    sim.evaluate(sim.neutrals)
+    assert seen == [0.0], f"guess_dt between steps {seen}"
