@@ -5,11 +5,13 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
-from .arrays import SERIAL_BELOW
+from .arrays import SERIAL_BELOW, balanced_chunks, chunk_bounds
 from .physics.gravity import slab_potential_energy
 
-#: Particles per chunk of :func:`_weighted_sums` (fixed: the sums do not depend on the
-#: number of threads).
+#: Target particles per chunk of the sums below; the chunks
+#: (:func:`slabsph.arrays.balanced_chunks`) depend on N alone, so the sums do not depend on
+#: the number of threads. (Fixed chunks of 8192 cut 50000 particles into seven, four of them
+#: one thread's of two.)
 _SUM_CHUNK = 8192
 
 #: Column names of the ``.ev`` time series, in order (Phantom layout).
@@ -92,13 +94,15 @@ def _neutral_totals(m, v, u, B, rho, alpha, h, heat_ad):
     max rho, max |v|, max alpha, min h)`` in one pass, by fixed chunks (the same on any
     number of threads)."""
     n = m.shape[0]
-    n_chunks = (n + _SUM_CHUNK - 1) // _SUM_CHUNK
+    n_chunks = balanced_chunks(n, _SUM_CHUNK)
     part = np.empty((max(n_chunks, 1), 11))
     for ch in prange(n_chunks):
         s0 = s1 = s2 = s3 = s4 = s5 = s6 = 0.0
         rmax = vmax = amax = -np.inf
         hmin = np.inf
-        for i in range(ch * _SUM_CHUNK, min((ch + 1) * _SUM_CHUNK, n)):
+        lo, hi = chunk_bounds(ch, n_chunks, n)
+        for i_ in range(lo, hi):
+            i = np.uintp(i_)       # unsigned: no wrap-around test
             mi = m[i]
             vi = v[i]
             s0 += mi
@@ -139,12 +143,14 @@ def _neutral_totals(m, v, u, B, rho, alpha, h, heat_ad):
 def _ion_totals(m, rho_i, B, v_d):
     """``(sum (m/rho_i) B^2/2, sum (m/rho_i) B, sum m, max |v_d|)`` of the ions, one pass."""
     n = m.shape[0]
-    n_chunks = (n + _SUM_CHUNK - 1) // _SUM_CHUNK
+    n_chunks = balanced_chunks(n, _SUM_CHUNK)
     part = np.empty((max(n_chunks, 1), 4))
     for ch in prange(n_chunks):
         s0 = s1 = s2 = 0.0
         vdmax = -np.inf
-        for i in range(ch * _SUM_CHUNK, min((ch + 1) * _SUM_CHUNK, n)):
+        lo, hi = chunk_bounds(ch, n_chunks, n)
+        for i_ in range(lo, hi):
+            i = np.uintp(i_)       # unsigned: no wrap-around test
             vol = m[i] / rho_i[i]
             s0 += 0.5 * vol * B[i] * B[i]
             s1 += vol * B[i]
@@ -164,12 +170,14 @@ def _ion_totals(m, rho_i, B, v_d):
 
 
 @njit(cache=True, inline="always")
-def _chunk_weighted_sums(w, a, b, c, ch, part):
+def _chunk_weighted_sums(w, a, b, c, ch, n_chunks, part):
     """The three sums of :func:`_weighted_sums` over chunk ``ch`` into ``part[ch]``."""
     sa = 0.0
     sb = 0.0
     sc = 0.0
-    for i in range(ch * _SUM_CHUNK, min((ch + 1) * _SUM_CHUNK, w.shape[0])):
+    lo, hi = chunk_bounds(ch, n_chunks, w.shape[0])
+    for i_ in range(lo, hi):
+        i = np.uintp(i_)       # unsigned: no wrap-around test
         sa += w[i] * a[i]
         sb += w[i] * b[i]
         sc += w[i] * c[i]
@@ -181,14 +189,14 @@ def _chunk_weighted_sums(w, a, b, c, ch, part):
 @njit(cache=True, parallel=True, error_model="numpy")
 def _weighted_sums(w, a, b, c):
     n = w.shape[0]
-    n_chunks = (n + _SUM_CHUNK - 1) // _SUM_CHUNK
+    n_chunks = balanced_chunks(n, _SUM_CHUNK)
     part = np.empty((max(n_chunks, 1), 3))  # (np.zeros, .sum(): parallel regions of their own)
     if n < SERIAL_BELOW:
         for ch in range(n_chunks):
-            _chunk_weighted_sums(w, a, b, c, ch, part)
+            _chunk_weighted_sums(w, a, b, c, ch, n_chunks, part)
     else:
         for ch in prange(n_chunks):
-            _chunk_weighted_sums(w, a, b, c, ch, part)
+            _chunk_weighted_sums(w, a, b, c, ch, n_chunks, part)
     sa = 0.0
     sb = 0.0
     sc = 0.0

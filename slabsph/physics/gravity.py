@@ -16,11 +16,13 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
-from ..arrays import SERIAL_BELOW
+from ..arrays import SERIAL_BELOW, balanced_chunks, chunk_bounds
 
 
-#: Particles per chunk of the parallel prefix sum of :func:`slab_gravity` (fixed: the field
-#: does not depend on the number of threads).
+#: Target particles per chunk of the parallel prefix sum of :func:`slab_gravity`; the chunks
+#: (:func:`slabsph.arrays.balanced_chunks`) depend on N alone, so the field does not depend
+#: on the number of threads. (Fixed chunks of 16384 cut the seed slab's 50000 neutrals
+#: into three full chunks and a short one, two full ones for one of two threads.)
 _SCAN_CHUNK = 16384
 
 
@@ -33,17 +35,17 @@ def slab_gravity(z, m, G, periodic, length, g, acc=None):
     a serial pass over the chunks gives the mass below each chunk, and a second parallel
     pass runs the sum on from there."""
     n = z.shape[0]
-    n_chunks = (n + _SCAN_CHUNK - 1) // _SCAN_CHUNK
+    n_chunks = balanced_chunks(n, _SCAN_CHUNK)
     # (np.empty and explicit loops: np.zeros and .sum() would be parallel regions of their own)
     below_chunk = np.empty(n_chunks + 1)
     below_chunk[0] = 0.0
     serial = n < SERIAL_BELOW
     if serial:
         for ch in range(n_chunks):
-            below_chunk[ch + 1] = _chunk_mass(m, ch)
+            below_chunk[ch + 1] = _chunk_mass(m, ch, n_chunks)
     else:
         for ch in prange(n_chunks):
-            below_chunk[ch + 1] = _chunk_mass(m, ch)
+            below_chunk[ch + 1] = _chunk_mass(m, ch, n_chunks)
     for ch in range(n_chunks):
         below_chunk[ch + 1] += below_chunk[ch]
     total = below_chunk[n_chunks]
@@ -52,10 +54,12 @@ def slab_gravity(z, m, G, periodic, length, g, acc=None):
     weighted = np.empty(max(n_chunks, 1))
     if serial:
         for ch in range(n_chunks):
-            weighted[ch] = _chunk_field(z, m, c, total, slope, periodic, below_chunk[ch], ch, g, acc)
+            weighted[ch] = _chunk_field(z, m, c, total, slope, periodic, below_chunk[ch], ch,
+                                         n_chunks, g, acc)
     else:
         for ch in prange(n_chunks):
-            weighted[ch] = _chunk_field(z, m, c, total, slope, periodic, below_chunk[ch], ch, g, acc)
+            weighted[ch] = _chunk_field(z, m, c, total, slope, periodic, below_chunk[ch], ch,
+                                         n_chunks, g, acc)
     if periodic:
         mean = 0.0
         for ch in range(n_chunks):
@@ -63,28 +67,32 @@ def slab_gravity(z, m, G, periodic, length, g, acc=None):
         mean /= total
         if serial:
             for ch in range(n_chunks):
-                _remove_mean(g, acc, mean, ch)
+                _remove_mean(g, acc, mean, ch, n_chunks)
         else:
             for ch in prange(n_chunks):
-                _remove_mean(g, acc, mean, ch)
+                _remove_mean(g, acc, mean, ch, n_chunks)
 
 
 @njit(cache=True, inline="always")
-def _chunk_mass(m, ch):
+def _chunk_mass(m, ch, n_chunks):
     """The mass of chunk ``ch`` of :func:`slab_gravity`."""
     s = 0.0
-    for i in range(ch * _SCAN_CHUNK, min((ch + 1) * _SCAN_CHUNK, m.shape[0])):
+    lo, hi = chunk_bounds(ch, n_chunks, m.shape[0])
+    for i_ in range(lo, hi):
+        i = np.uintp(i_)       # unsigned: no wrap-around test
         s += m[i]
     return s
 
 
 @njit(cache=True, inline="always")
-def _chunk_field(z, m, c, total, slope, periodic, below, ch, g, acc):
+def _chunk_field(z, m, c, total, slope, periodic, below, ch, n_chunks, g, acc):
     """The field of chunk ``ch`` of :func:`slab_gravity` from the mass ``below`` it (and
     added to ``acc`` unless ``periodic``, whose mean is removed first); returns the chunk's
     sum of ``m g`` (periodic, else 0)."""
     work = 0.0
-    for i in range(ch * _SCAN_CHUNK, min((ch + 1) * _SCAN_CHUNK, m.shape[0])):
+    lo, hi = chunk_bounds(ch, n_chunks, m.shape[0])
+    for i_ in range(lo, hi):
+        i = np.uintp(i_)       # unsigned: no wrap-around test
         gi = c * (2.0 * below + m[i] - total)
         below += m[i]
         if periodic:
@@ -97,10 +105,12 @@ def _chunk_field(z, m, c, total, slope, periodic, below, ch, g, acc):
 
 
 @njit(cache=True, inline="always")
-def _remove_mean(g, acc, mean, ch):
+def _remove_mean(g, acc, mean, ch, n_chunks):
     """The periodic field's mean out of chunk ``ch`` of :func:`slab_gravity` (and the field
     into ``acc``)."""
-    for i in range(ch * _SCAN_CHUNK, min((ch + 1) * _SCAN_CHUNK, g.shape[0])):
+    lo, hi = chunk_bounds(ch, n_chunks, g.shape[0])
+    for i_ in range(lo, hi):
+        i = np.uintp(i_)       # unsigned: no wrap-around test
         g[i] -= mean
         if acc is not None:
             acc[i] += g[i]
