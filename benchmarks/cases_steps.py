@@ -4,7 +4,9 @@ A sample is one call of :meth:`slabsph.Simulation.step` (both species' sorts, gh
 densities, forces, the integrator and the next time step), timed after one warm-up step.
 The step cases keep one simulation per size and thread count and alternate their steps
 (:func:`benchmarks.common.time_interleaved`), so that the 2-thread speedup and the
-flatness of the cost in N compare samples taken in the same minutes.
+flatness of the cost in N compare samples taken in the same minutes; the blocks also time
+the parallel probe (:func:`benchmarks.common.parallel_probe`), whose speedup the records
+carry as ``host_speedup_ceiling``.
 """
 
 from __future__ import annotations
@@ -16,7 +18,8 @@ import time
 import numba
 
 from .common import (SEED_CONFIG, Settings, count_force_pairs, failed, jittered_lattice, log,
-                     record, skipped, summarise, time_interleaved, toml_string)
+                     probe_ceilings, record, skipped, summarise, time_interleaved, toml_string,
+                     with_probe)
 
 MISSING_SEED = (f"{SEED_CONFIG.relative_to(SEED_CONFIG.parents[1])} does not exist yet "
                 "(the case runs once it does)")
@@ -74,11 +77,18 @@ def _time_all_sizes(case: str, settings: Settings, sizes, make) -> tuple[dict, d
             failures.append(failed(case, exc, n=n))
             for threads in settings.threads:
                 sims.pop((n, threads), None)
-    samples = time_interleaved({key: (key[1], sim.step) for key, sim in sims.items()}, settings)
+    samples = time_interleaved(with_probe({key: (key[1], sim.step) for key, sim in sims.items()},
+                                          settings), settings)
     return sims, samples, failures
 
 
 _INTERLEAVED = "interleaved with the other thread counts and sizes"
+
+
+def _ceiling(ceilings: dict, threads: int) -> dict:
+    """The record field of :func:`benchmarks.common.probe_ceilings`: the speedup on
+    ``threads`` that a perfectly parallel loop timed in the same blocks reached."""
+    return {"host_speedup_ceiling": ceilings[threads]} if threads in ceilings else {}
 
 
 def run_hydro_step(settings: Settings) -> list[dict]:
@@ -91,6 +101,7 @@ def run_hydro_step(settings: Settings) -> list[dict]:
                 lambda n, threads: hydro_simulation(n, threads, f"{tmp}/{n}_{threads}"))
         except Exception as exc:  # noqa: BLE001
             return [failed("hydro_step", exc)]
+        ceilings = probe_ceilings(samples)
         for (n, threads), sim in sims.items():
             s = summarise(samples[n, threads])
             lay = sim.hydro.layout
@@ -99,7 +110,7 @@ def run_hydro_step(settings: Settings) -> list[dict]:
             rec = record("hydro_step", n, threads, s.pop("wall_s"), 1,
                          variant="soundwave box, 1% jitter", force_pairs=pairs,
                          evaluations_per_step=1, steps_taken=sim.clock.step, timing=_INTERLEAVED,
-                         **s)
+                         **_ceiling(ceilings, threads), **s)
             out.append(rec)
             log(_line(rec))
         del sims
@@ -128,6 +139,7 @@ def run_twofluid_step(settings: Settings) -> list[dict]:
                                                  settings.twofluid_sizes, make)
         except Exception as exc:  # noqa: BLE001
             return [failed("twofluid_step", exc)]
+        ceilings = probe_ceilings(samples)
         for (n, threads), sim in sims.items():
             n_all = sim.neutrals.n + (sim.ions.n if sim.ions is not None else 0)
             s = summarise(samples[n, threads])
@@ -135,7 +147,8 @@ def run_twofluid_step(settings: Settings) -> list[dict]:
                          variant="seed_paper.toml, explicit AD", ad_integrator="explicit",
                          n_neutral=sim.neutrals.n,
                          n_ion=sim.ions.n if sim.ions is not None else 0,
-                         steps_taken=sim.clock.step, timing=_INTERLEAVED, **s)
+                         steps_taken=sim.clock.step, timing=_INTERLEAVED,
+                         **_ceiling(ceilings, threads), **s)
             out.append(rec)
             log(_line(rec))
         del sims
@@ -312,4 +325,5 @@ def _line(rec: dict) -> str:
     return (f"  {rec['case']:<13} {rec.get('variant', ''):<26} N={rec['n']:>8} T={rec['threads']} "
             + (f"{rec['wall_s'] * 1e3:10.3f} ms" if rec["wall_s"] < 10 else f"{rec['wall_s']:10.1f} s ")
             + f" x {rec['steps']} steps  "
-            f"{rec['ns_per_particle_step']:8.1f} ns/particle-step")
+            f"{rec['ns_per_particle_step']:8.1f} ns/particle-step"
+            + (f"  (host ceiling {rec['host_speedup_ceiling']:.2f})" if "host_speedup_ceiling" in rec else ""))

@@ -125,6 +125,70 @@ def summarise(samples: list[float]) -> dict:
 
 
 # --------------------------------------------------------------------------------------
+# the host's own ceiling on the thread speedup
+# --------------------------------------------------------------------------------------
+
+#: 1-thread wall time of one call of :func:`parallel_probe` (seconds): some steps of the
+#: step cases at N = 1e5.
+PROBE_S = 0.005
+#: Equal chains of the probe: a multiple of 24 (an equal share for 1, 2, 3, 4, .. threads).
+_PROBE_CHAINS = 48
+#: Key of the probe's samples among a case's (:func:`with_probe`).
+PROBE = "parallel_probe"
+
+
+@numba.njit(parallel=True, cache=True)
+def _probe_chains(out, reps):
+    """``out[k]``: ``reps`` dependent multiply-adds from ``1 + k 1e-3`` (no memory traffic,
+    no vectorisation: each chain waits on its own previous result)."""
+    for k in numba.prange(out.shape[0]):
+        x = 1.0 + 1e-3 * k
+        for _ in range(reps):
+            x = x * 0.999999 + 1e-6
+        out[k] = x
+
+
+def parallel_probe() -> Callable[[], None]:
+    """A call that is perfectly parallel and touches no memory: :data:`_PROBE_CHAINS` equal
+    chains of dependent multiply-adds, about :data:`PROBE_S` on one thread (calibrated here).
+    Timed in the same interleaved blocks as a case, its speedup on more threads is the
+    ceiling the machine itself allowed in those minutes: near the thread count on an idle
+    machine, less when the host takes a vCPU away from the process."""
+    out = np.empty(_PROBE_CHAINS)
+    before = numba.get_num_threads()
+    numba.set_num_threads(1)
+    try:
+        reps = 20_000
+        _probe_chains(out, reps)                  # compile or load, untimed
+        t0 = time.perf_counter()
+        _probe_chains(out, reps)
+        reps = max(1_000, int(reps * PROBE_S / max(time.perf_counter() - t0, 1e-6)))
+    finally:
+        numba.set_num_threads(before)
+    return lambda: _probe_chains(out, reps)
+
+
+def with_probe(fns: dict, settings: Settings) -> dict:
+    """``fns`` of :func:`time_interleaved` plus the probe on each thread count, keyed
+    ``(PROBE, threads)``, when 1 thread and more are timed."""
+    if 1 not in settings.threads or max(settings.threads) < 2:
+        return fns
+    probe = parallel_probe()
+    return {**fns, **{(PROBE, t): (t, probe) for t in settings.threads}}
+
+
+def probe_ceilings(samples: dict) -> dict:
+    """``{threads: median 1-thread time / median time on threads}`` of the probe's samples
+    in ``samples`` (from :func:`time_interleaved` of :func:`with_probe`), threads > 1."""
+    one = samples.get((PROBE, 1))
+    if not one:
+        return {}
+    base = statistics.median(one)
+    return {key[1]: base / statistics.median(s) for key, s in samples.items()
+            if isinstance(key, tuple) and key[0] == PROBE and key[1] > 1 and s}
+
+
+# --------------------------------------------------------------------------------------
 # records
 # --------------------------------------------------------------------------------------
 

@@ -353,14 +353,29 @@ def _step_table(recs) -> list[str]:
                    "ns/particle-step (min)", "speedup vs 1 thread"), rows)
 
 
+def _ceiling_lines(recs) -> list[str]:
+    """The host's ceiling on the speedup in the minutes of these records, if measured."""
+    by_t = {}
+    for r in _ok(recs):
+        c, t = _num(r.get("host_speedup_ceiling")), _int(r.get("threads"))
+        if c is not None and t:
+            by_t[t] = c
+    if not by_t:
+        return []
+    shown = ", ".join(f"{fmt_ratio(c)}x faster on {t} threads" for t, c in sorted(by_t.items()))
+    return ["", f"Host ceiling: a perfectly parallel loop with no memory traffic, timed in the "
+            f"same interleaved blocks as these steps, ran {shown} than on 1 (the thread count "
+            "on an idle machine; less when the host takes a vCPU away)."]
+
+
 def _hydro_table(recs) -> list[str]:
     return (["One `Simulation.step()` of a periodic uniform box (soundwave, 1% jitter).", ""]
-            + _step_table(recs))
+            + _step_table(recs) + _ceiling_lines(recs))
 
 
 def _twofluid_table(recs) -> list[str]:
     return (["One `Simulation.step()` of `configs/seed_paper.toml`, N = neutrals + ions "
-             "(half each).", ""] + _step_table(recs))
+             "(half each).", ""] + _step_table(recs) + _ceiling_lines(recs))
 
 
 def _startup_table(recs) -> list[str]:
@@ -531,8 +546,12 @@ def _speedup_target(tid, text, recs, sizes):
     shown = f"{fmt_ratio(v)} (worst: N = {fmt_n(n_worst)})"
     if all(fast):
         shown += f", min-of-samples {fmt_ratio(fast[0] / fast[1])}"
-    return _target(tid, text, v, shown, v >= SPEEDUP_MIN,
-                   complete=all(n in sp for n in sizes), note=_missing(sizes, sp))
+    # what a perfectly parallel loop reached in the same blocks (the status ignores it)
+    ceiling = _num(by[n_worst, 2].get("host_speedup_ceiling"))
+    note = "; ".join(x for x in (_missing(sizes, sp),
+                                 f"host ceiling {fmt_ratio(ceiling)}" if ceiling is not None else "") if x)
+    return _target(tid, text, v, shown, v >= SPEEDUP_MIN, complete=all(n in sp for n in sizes),
+                   note=note)
 
 
 def _flat_target(tid, text, recs, sizes):

@@ -118,6 +118,13 @@ def test_case_contents(quick_results):
     assert start["cold Numba cache"]["status"] == "skipped", start["cold Numba cache"]
     assert start["warm Numba cache"]["status"] == "ok", start["warm Numba cache"]
     assert start["warm Numba cache"]["warm_overhead_s"] > 0
+    # the step cases' 2-thread records carry the speedup of the probe timed in their blocks
+    steps = [r for r in ok if r["case"] in ("hydro_step", "twofluid_step")]
+    for r in steps:
+        if r["threads"] > 1 and 1 in {s["threads"] for s in steps}:
+            assert 0.2 < r["host_speedup_ceiling"] <= r["threads"] * 1.2, r
+        else:
+            assert "host_speedup_ceiling" not in r, r
     for r in (r for r in ok if r["case"] == "memory"):
         assert r["bytes_per_particle"] > 0, r
     for r in (r for r in ok if r["case"] == "c_reference"):
@@ -125,3 +132,12 @@ def test_case_contents(quick_results):
         assert r["numba_over_c_1thread"] > 0
     for r in (r for r in ok if r["case"] == "seed_run" and r.get("extrapolated")):
         assert r["extrapolated"] is True
+
+
+def test_probe_ceilings():
+    """The probe's speedup: the median 1-thread time over the median on each thread count."""
+    from benchmarks.common import PROBE, probe_ceilings
+
+    samples = {(PROBE, 1): [4.0, 5.0, 9.0], (PROBE, 2): [2.0, 2.5, 20.0], (100_000, 2): [1.0]}
+    assert probe_ceilings(samples) == {2: 2.0}
+    assert probe_ceilings({(100_000, 1): [1.0]}) == {}
