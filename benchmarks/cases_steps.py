@@ -5,8 +5,8 @@ densities, forces, the integrator and the next time step), timed after one warm-
 The step cases keep one simulation per size and thread count and alternate their steps
 (:func:`benchmarks.common.time_interleaved`), so that the 2-thread speedup and the
 flatness of the cost in N compare samples taken in the same minutes; the blocks also time
-the parallel probe (:func:`benchmarks.common.parallel_probe`), whose speedup the records
-carry as ``host_speedup_ceiling``.
+two parallel probes (:func:`benchmarks.common.parallel_probes`), whose speedups the records
+carry as ``host_probe_speedups``.
 """
 
 from __future__ import annotations
@@ -18,8 +18,8 @@ import time
 import numba
 
 from .common import (SEED_CONFIG, Settings, count_force_pairs, failed, jittered_lattice, log,
-                     probe_ceilings, record, skipped, summarise, time_interleaved, toml_string,
-                     with_probe)
+                     probe_speedups, record, skipped, summarise, time_interleaved, toml_string,
+                     with_probes)
 
 MISSING_SEED = (f"{SEED_CONFIG.relative_to(SEED_CONFIG.parents[1])} does not exist yet "
                 "(the case runs once it does)")
@@ -77,18 +77,18 @@ def _time_all_sizes(case: str, settings: Settings, sizes, make) -> tuple[dict, d
             failures.append(failed(case, exc, n=n))
             for threads in settings.threads:
                 sims.pop((n, threads), None)
-    samples = time_interleaved(with_probe({key: (key[1], sim.step) for key, sim in sims.items()},
-                                          settings), settings)
+    samples = time_interleaved(with_probes({key: (key[1], sim.step) for key, sim in sims.items()},
+                                           settings), settings)
     return sims, samples, failures
 
 
 _INTERLEAVED = "interleaved with the other thread counts and sizes"
 
 
-def _ceiling(ceilings: dict, threads: int) -> dict:
-    """The record field of :func:`benchmarks.common.probe_ceilings`: the speedup on
-    ``threads`` that a perfectly parallel loop timed in the same blocks reached."""
-    return {"host_speedup_ceiling": ceilings[threads]} if threads in ceilings else {}
+def _probes(speedups: dict, threads: int) -> dict:
+    """The record field of :func:`benchmarks.common.probe_speedups`: the speedups on
+    ``threads`` of the probes timed in the same blocks, by kind."""
+    return {"host_probe_speedups": speedups[threads]} if threads in speedups else {}
 
 
 def run_hydro_step(settings: Settings) -> list[dict]:
@@ -101,7 +101,7 @@ def run_hydro_step(settings: Settings) -> list[dict]:
                 lambda n, threads: hydro_simulation(n, threads, f"{tmp}/{n}_{threads}"))
         except Exception as exc:  # noqa: BLE001
             return [failed("hydro_step", exc)]
-        ceilings = probe_ceilings(samples)
+        probes = probe_speedups(samples)
         for (n, threads), sim in sims.items():
             s = summarise(samples[n, threads])
             lay = sim.hydro.layout
@@ -110,7 +110,7 @@ def run_hydro_step(settings: Settings) -> list[dict]:
             rec = record("hydro_step", n, threads, s.pop("wall_s"), 1,
                          variant="soundwave box, 1% jitter", force_pairs=pairs,
                          evaluations_per_step=1, steps_taken=sim.clock.step, timing=_INTERLEAVED,
-                         **_ceiling(ceilings, threads), **s)
+                         **_probes(probes, threads), **s)
             out.append(rec)
             log(_line(rec))
         del sims
@@ -139,7 +139,7 @@ def run_twofluid_step(settings: Settings) -> list[dict]:
                                                  settings.twofluid_sizes, make)
         except Exception as exc:  # noqa: BLE001
             return [failed("twofluid_step", exc)]
-        ceilings = probe_ceilings(samples)
+        probes = probe_speedups(samples)
         for (n, threads), sim in sims.items():
             n_all = sim.neutrals.n + (sim.ions.n if sim.ions is not None else 0)
             s = summarise(samples[n, threads])
@@ -148,7 +148,7 @@ def run_twofluid_step(settings: Settings) -> list[dict]:
                          n_neutral=sim.neutrals.n,
                          n_ion=sim.ions.n if sim.ions is not None else 0,
                          steps_taken=sim.clock.step, timing=_INTERLEAVED,
-                         **_ceiling(ceilings, threads), **s)
+                         **_probes(probes, threads), **s)
             out.append(rec)
             log(_line(rec))
         del sims
@@ -326,4 +326,5 @@ def _line(rec: dict) -> str:
             + (f"{rec['wall_s'] * 1e3:10.3f} ms" if rec["wall_s"] < 10 else f"{rec['wall_s']:10.1f} s ")
             + f" x {rec['steps']} steps  "
             f"{rec['ns_per_particle_step']:8.1f} ns/particle-step"
-            + (f"  (host ceiling {rec['host_speedup_ceiling']:.2f})" if "host_speedup_ceiling" in rec else ""))
+            + (("  (probes " + ", ".join(f"{k} {v:.2f}" for k, v in rec["host_probe_speedups"].items()) + ")")
+               if "host_probe_speedups" in rec else ""))

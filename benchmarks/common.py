@@ -125,16 +125,22 @@ def summarise(samples: list[float]) -> dict:
 
 
 # --------------------------------------------------------------------------------------
-# the host's own ceiling on the thread speedup
+# what the host allowed: two probes timed with the step cases
 # --------------------------------------------------------------------------------------
 
-#: 1-thread wall time of one call of :func:`parallel_probe` (seconds): some steps of the
-#: step cases at N = 1e5.
+#: 1-thread wall time of one call of the compute probe (seconds): some steps of the step
+#: cases at N = 1e5.
 PROBE_S = 0.005
-#: Equal chains of the probe: a multiple of 24 (an equal share for 1, 2, 3, 4, .. threads).
+#: Equal chains of the compute probe: a multiple of 24 (an equal share for 1, 2, 3, 4, ..
+#: threads).
 _PROBE_CHAINS = 48
-#: Key of the probe's samples among a case's (:func:`with_probe`).
-PROBE = "parallel_probe"
+#: Elements of each of the memory probe's three arrays: 3 x 32 MiB, three times the L3
+#: cache of this kind of machine (about 5 ms a call on 1 thread).
+_PROBE_STREAM = 4 * 1024 * 1024
+#: First element of the keys of the probes' samples among a case's (:func:`with_probes`).
+PROBE = "probe"
+#: The probes, in the order the report shows them.
+PROBE_KINDS = ("compute", "memory")
 
 
 @numba.njit(parallel=True, cache=True)
@@ -148,44 +154,59 @@ def _probe_chains(out, reps):
         out[k] = x
 
 
-def parallel_probe() -> Callable[[], None]:
-    """A call that is perfectly parallel and touches no memory: :data:`_PROBE_CHAINS` equal
-    chains of dependent multiply-adds, about :data:`PROBE_S` on one thread (calibrated here).
-    Timed in the same interleaved blocks as a case, its speedup on more threads is the
-    ceiling the machine itself allowed in those minutes: near the thread count on an idle
-    machine, less when the host takes a vCPU away from the process."""
+@numba.njit(parallel=True, cache=True)
+def _probe_triad(a, b, c, s):
+    """The STREAM triad ``a = b + s c``: bound by the memory's bandwidth."""
+    for i in numba.prange(a.shape[0]):
+        a[i] = b[i] + s * c[i]
+
+
+def parallel_probes() -> dict:
+    """Two perfectly parallel calls, by kind: ``compute``, :data:`_PROBE_CHAINS` equal chains
+    of dependent multiply-adds with no memory traffic, about :data:`PROBE_S` on one thread
+    (calibrated here); ``memory``, the STREAM triad over three arrays of
+    :data:`_PROBE_STREAM` elements. Timed in the same interleaved blocks as a case, their
+    speedups on more threads say what the machine allowed in those minutes: the compute
+    probe's falls below the thread count when the host takes a vCPU away, the memory
+    probe's (below the thread count even on an idle machine) when other tenants load the
+    shared cache and memory."""
     out = np.empty(_PROBE_CHAINS)
+    a, b, c = np.zeros(_PROBE_STREAM), np.ones(_PROBE_STREAM), np.ones(_PROBE_STREAM)
     before = numba.get_num_threads()
     numba.set_num_threads(1)
     try:
         reps = 20_000
         _probe_chains(out, reps)                  # compile or load, untimed
+        _probe_triad(a, b, c, 0.5)                # ... and first touch of the arrays
         t0 = time.perf_counter()
         _probe_chains(out, reps)
         reps = max(1_000, int(reps * PROBE_S / max(time.perf_counter() - t0, 1e-6)))
     finally:
         numba.set_num_threads(before)
-    return lambda: _probe_chains(out, reps)
+    return {"compute": lambda: _probe_chains(out, reps), "memory": lambda: _probe_triad(a, b, c, 0.5)}
 
 
-def with_probe(fns: dict, settings: Settings) -> dict:
-    """``fns`` of :func:`time_interleaved` plus the probe on each thread count, keyed
-    ``(PROBE, threads)``, when 1 thread and more are timed."""
+def with_probes(fns: dict, settings: Settings) -> dict:
+    """``fns`` of :func:`time_interleaved` plus each probe on each thread count, keyed
+    ``(PROBE, kind, threads)``, when 1 thread and more are timed."""
     if 1 not in settings.threads or max(settings.threads) < 2:
         return fns
-    probe = parallel_probe()
-    return {**fns, **{(PROBE, t): (t, probe) for t in settings.threads}}
+    probes = parallel_probes()
+    return {**fns, **{(PROBE, kind, t): (t, probes[kind]) for kind in PROBE_KINDS
+                      for t in settings.threads}}
 
 
-def probe_ceilings(samples: dict) -> dict:
-    """``{threads: median 1-thread time / median time on threads}`` of the probe's samples
-    in ``samples`` (from :func:`time_interleaved` of :func:`with_probe`), threads > 1."""
-    one = samples.get((PROBE, 1))
-    if not one:
-        return {}
-    base = statistics.median(one)
-    return {key[1]: base / statistics.median(s) for key, s in samples.items()
-            if isinstance(key, tuple) and key[0] == PROBE and key[1] > 1 and s}
+def probe_speedups(samples: dict) -> dict:
+    """``{threads: {kind: median 1-thread time / median time on threads}}`` of the probes'
+    samples in ``samples`` (from :func:`time_interleaved` of :func:`with_probes`), for
+    threads > 1."""
+    out: dict = {}
+    for key, s in samples.items():
+        if isinstance(key, tuple) and len(key) == 3 and key[0] == PROBE and key[2] > 1 and s:
+            one = samples.get((PROBE, key[1], 1))
+            if one:
+                out.setdefault(key[2], {})[key[1]] = statistics.median(one) / statistics.median(s)
+    return out
 
 
 # --------------------------------------------------------------------------------------

@@ -353,29 +353,34 @@ def _step_table(recs) -> list[str]:
                    "ns/particle-step (min)", "speedup vs 1 thread"), rows)
 
 
-def _ceiling_lines(recs) -> list[str]:
-    """The host's ceiling on the speedup in the minutes of these records, if measured."""
-    by_t = {}
-    for r in _ok(recs):
-        c, t = _num(r.get("host_speedup_ceiling")), _int(r.get("threads"))
-        if c is not None and t:
-            by_t[t] = c
+def _probe_text(r: dict) -> str:
+    """``compute 1.97, memory 1.45``: the record's probe speedups (empty if none)."""
+    got = r.get("host_probe_speedups")
+    if not isinstance(got, dict):
+        return ""
+    return ", ".join(f"{k} {fmt_ratio(_num(v))}" for k, v in got.items() if _num(v) is not None)
+
+
+def _probe_lines(recs) -> list[str]:
+    """The probes' speedups in the minutes of these records, if measured."""
+    by_t = {_int(r.get("threads")): _probe_text(r) for r in _ok(recs) if _probe_text(r)}
     if not by_t:
         return []
-    shown = ", ".join(f"{fmt_ratio(c)}x faster on {t} threads" for t, c in sorted(by_t.items()))
-    return ["", f"Host ceiling: a perfectly parallel loop with no memory traffic, timed in the "
-            f"same interleaved blocks as these steps, ran {shown} than on 1 (the thread count "
-            "on an idle machine; less when the host takes a vCPU away)."]
+    shown = "; ".join(f"{t} threads: {text}" for t, text in sorted(by_t.items()))
+    return ["", f"Host probes, timed in the same interleaved blocks as these steps, speedup over 1 "
+            f"thread ({shown}): `compute`, chains of multiply-adds with no memory traffic, "
+            "reaches the thread count unless the host takes a vCPU away; `memory`, the STREAM "
+            "triad over 96 MiB, falls when other tenants load the shared cache and memory."]
 
 
 def _hydro_table(recs) -> list[str]:
     return (["One `Simulation.step()` of a periodic uniform box (soundwave, 1% jitter).", ""]
-            + _step_table(recs) + _ceiling_lines(recs))
+            + _step_table(recs) + _probe_lines(recs))
 
 
 def _twofluid_table(recs) -> list[str]:
     return (["One `Simulation.step()` of `configs/seed_paper.toml`, N = neutrals + ions "
-             "(half each).", ""] + _step_table(recs) + _ceiling_lines(recs))
+             "(half each).", ""] + _step_table(recs) + _probe_lines(recs))
 
 
 def _startup_table(recs) -> list[str]:
@@ -546,10 +551,9 @@ def _speedup_target(tid, text, recs, sizes):
     shown = f"{fmt_ratio(v)} (worst: N = {fmt_n(n_worst)})"
     if all(fast):
         shown += f", min-of-samples {fmt_ratio(fast[0] / fast[1])}"
-    # what a perfectly parallel loop reached in the same blocks (the status ignores it)
-    ceiling = _num(by[n_worst, 2].get("host_speedup_ceiling"))
-    note = "; ".join(x for x in (_missing(sizes, sp),
-                                 f"host ceiling {fmt_ratio(ceiling)}" if ceiling is not None else "") if x)
+    # what the probes reached in the same blocks (the status ignores them)
+    probes = _probe_text(by[n_worst, 2])
+    note = "; ".join(x for x in (_missing(sizes, sp), f"host probes {probes}" if probes else "") if x)
     return _target(tid, text, v, shown, v >= SPEEDUP_MIN, complete=all(n in sp for n in sizes),
                    note=note)
 

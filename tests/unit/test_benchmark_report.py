@@ -139,17 +139,18 @@ def test_speedup_target_is_decided_by_the_medians():
     assert "min-of-samples 1.90" in t["value"], t["value"]
 
 
-def test_host_ceiling_is_shown_but_does_not_decide():
-    """The probe's speedup in the same blocks (``host_speedup_ceiling``) is reported next to
-    the speedup target and under the step table; the step's own speedup decides."""
+def test_host_probes_are_shown_but_do_not_decide():
+    """The probes' speedups in the same blocks (``host_probe_speedups``) are reported next
+    to the speedup target and under the step table; the step's own speedup decides."""
     one = rec("twofluid_step", 100_000, 1, 30.0)
-    two = rec("twofluid_step", 100_000, 2, 20.0, host_speedup_ceiling=1.55)
+    two = rec("twofluid_step", 100_000, 2, 20.0,
+              host_probe_speedups={"compute": 1.97, "memory": 1.45})
     doc = {"schema": 1, "results": [one, two]}
     (t,) = [t for t in report.targets(doc) if t["id"] == "twofluid_speedup"]
     assert t["measured"] == pytest.approx(1.5) and t["status"] == "FAIL", t
-    assert "host ceiling 1.55" in t["note"], t["note"]
+    assert "host probes compute 1.97, memory 1.45" in t["note"], t["note"]
     md = report.render_markdown(doc)
-    assert "ran 1.55x faster on 2 threads than on 1" in md, md
+    assert "(2 threads: compute 1.97, memory 1.45)" in md, md
 
 
 def test_targets_flip_with_the_value(results):

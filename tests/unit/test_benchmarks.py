@@ -118,13 +118,15 @@ def test_case_contents(quick_results):
     assert start["cold Numba cache"]["status"] == "skipped", start["cold Numba cache"]
     assert start["warm Numba cache"]["status"] == "ok", start["warm Numba cache"]
     assert start["warm Numba cache"]["warm_overhead_s"] > 0
-    # the step cases' 2-thread records carry the speedup of the probe timed in their blocks
+    # the step cases' 2-thread records carry the speedups of the probes timed in their blocks
     steps = [r for r in ok if r["case"] in ("hydro_step", "twofluid_step")]
     for r in steps:
         if r["threads"] > 1 and 1 in {s["threads"] for s in steps}:
-            assert 0.2 < r["host_speedup_ceiling"] <= r["threads"] * 1.2, r
+            got = r["host_probe_speedups"]
+            assert set(got) == {"compute", "memory"}, r
+            assert all(0.2 < v <= r["threads"] * 1.2 for v in got.values()), r
         else:
-            assert "host_speedup_ceiling" not in r, r
+            assert "host_probe_speedups" not in r, r
     for r in (r for r in ok if r["case"] == "memory"):
         assert r["bytes_per_particle"] > 0, r
     for r in (r for r in ok if r["case"] == "c_reference"):
@@ -134,10 +136,11 @@ def test_case_contents(quick_results):
         assert r["extrapolated"] is True
 
 
-def test_probe_ceilings():
-    """The probe's speedup: the median 1-thread time over the median on each thread count."""
-    from benchmarks.common import PROBE, probe_ceilings
+def test_probe_speedups():
+    """Each probe's speedup: its median 1-thread time over its median on each thread count."""
+    from benchmarks.common import PROBE, probe_speedups
 
-    samples = {(PROBE, 1): [4.0, 5.0, 9.0], (PROBE, 2): [2.0, 2.5, 20.0], (100_000, 2): [1.0]}
-    assert probe_ceilings(samples) == {2: 2.0}
-    assert probe_ceilings({(100_000, 1): [1.0]}) == {}
+    samples = {(PROBE, "compute", 1): [4.0, 5.0, 9.0], (PROBE, "compute", 2): [2.0, 2.5, 20.0],
+               (PROBE, "memory", 1): [3.0], (PROBE, "memory", 2): [2.0], (100_000, 2): [1.0]}
+    assert probe_speedups(samples) == {2: {"compute": 2.0, "memory": 1.5}}
+    assert probe_speedups({(100_000, 1): [1.0]}) == {}
