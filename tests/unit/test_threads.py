@@ -29,7 +29,8 @@ def test_one_and_two_threads_agree():
 def test_chunked_reductions_do_not_depend_on_threads(n):
     """The slab field's prefix sum and the energy budget's sums run over chunks that depend
     on N alone (balanced for 2 threads: 50000 particles made 4 fixed chunks of the field,
-    3 full for one thread and 1 short for the other), so 1 and 2 threads give the same bits."""
+    2 full ones for one thread, 1 full and 1 short for the other), so 1 and 2 threads give
+    the same bits."""
     from slabsph.diagnostics import mass_weighted_sums
     from slabsph.physics.gravity import slab_gravity
 
