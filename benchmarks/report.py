@@ -370,7 +370,8 @@ def _probe_lines(recs) -> list[str]:
     return ["", f"Host probes, timed in the same interleaved blocks as these steps, speedup over 1 "
             f"thread ({shown}): `compute`, chains of multiply-adds with no memory traffic, "
             "reaches the thread count unless the host takes a vCPU away; `memory`, the STREAM "
-            "triad over 96 MiB, falls when other tenants load the shared cache and memory."]
+            "triad over arrays larger than the L3 cache, falls when other tenants load the "
+            "shared cache and memory."]
 
 
 def _hydro_table(recs) -> list[str]:
