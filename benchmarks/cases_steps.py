@@ -5,8 +5,11 @@ densities, forces, the integrator and the next time step), timed after one warm-
 The step cases keep one simulation per size and thread count and alternate their steps
 (:func:`benchmarks.common.time_interleaved`), so that the 2-thread speedup and the
 flatness of the cost in N compare samples taken in the same minutes; the blocks also time
-two parallel probes (:func:`benchmarks.common.parallel_probes`), whose speedups the records
-carry as ``host_probe_speedups``.
+three parallel probes (:func:`benchmarks.common.parallel_probes`), whose speedups the records
+carry as ``host_probe_speedups``. The throughput probe opens and closes each round of
+blocks: the multi-thread records also carry the speedup over the rounds in which it showed
+every thread a core of its own (``speedup_full_core_rounds``, in ``host_full_core_rounds``
+``[full, of]`` rounds; :func:`benchmarks.common.full_core_rounds`).
 """
 
 from __future__ import annotations
@@ -17,9 +20,9 @@ import time
 
 import numba
 
-from .common import (SEED_CONFIG, Settings, count_force_pairs, failed, jittered_lattice, log,
-                     probe_speedups, record, skipped, summarise, time_interleaved, toml_string,
-                     with_probes)
+from .common import (SEED_CONFIG, Settings, count_force_pairs, failed, full_core_rounds,
+                     full_core_speedup, jittered_lattice, log, probe_speedups, record, skipped,
+                     summarise, time_interleaved, toml_string, with_probes)
 
 MISSING_SEED = (f"{SEED_CONFIG.relative_to(SEED_CONFIG.parents[1])} does not exist yet "
                 "(the case runs once it does)")
@@ -62,12 +65,17 @@ def seed_overrides(n_total: int | None, threads: int, outdir: str, t_end: float 
     return out
 
 
-def _time_all_sizes(case: str, settings: Settings, sizes, make) -> tuple[dict, dict, list]:
+def _time_all_sizes(case: str, settings: Settings, sizes, make,
+                    max_steps: int | None = None) -> tuple[dict, dict, dict, list]:
     """Simulations ``make(n, threads)`` for every size and thread count, their steps timed
     in interleaved blocks (:func:`benchmarks.common.time_interleaved`), so that the cost per
     particle at different N and the 2-thread speedup compare samples from the same minutes.
-    Returns the simulations and the samples by ``(n, threads)``, and failure records of the
-    sizes that could not be set up."""
+    The rounds go on until each thread count > 1 has ``settings.full_core_rounds``
+    full-core rounds (:func:`benchmarks.common.full_core_rounds`), for at most
+    ``settings.max_rounds_s`` and (if given) until a simulation has taken ``max_steps``
+    steps. Returns the simulations, the samples by ``(n, threads)`` (and
+    the probes'), the round of each sample, and failure records of the sizes that could
+    not be set up."""
     sims, failures = {}, []
     for n in sizes:
         try:
@@ -77,18 +85,40 @@ def _time_all_sizes(case: str, settings: Settings, sizes, make) -> tuple[dict, d
             failures.append(failed(case, exc, n=n))
             for threads in settings.threads:
                 sims.pop((n, threads), None)
-    samples = time_interleaved(with_probes({key: (key[1], sim.step) for key, sim in sims.items()},
-                                           settings), settings)
-    return sims, samples, failures
+    multi = [t for t in settings.threads if t > 1]
+
+    def enough(samples, rounds):
+        if max_steps is not None and max(sim.clock.step for sim in sims.values()) >= max_steps:
+            return True
+        return all(len(full_core_rounds(samples, rounds, t)[0]) >= settings.full_core_rounds
+                   for t in multi)
+
+    rounds: dict = {}
+    fns = with_probes({key: (key[1], sim.step) for key, sim in sims.items()}, settings)
+    samples = time_interleaved(fns, settings, rounds=rounds,
+                               until=enough if multi and 1 in settings.threads
+                               and settings.full_core_rounds else None,
+                               max_s=settings.max_rounds_s)
+    return sims, samples, rounds, failures
 
 
 _INTERLEAVED = "interleaved with the other thread counts and sizes"
 
+#: Steps after which ``twofluid_step`` stops waiting for full-core rounds: the seed slab of
+#: N = 1e3 (some 500 steps a block) reaches t = 35 in 10 000 steps (the paper's run ends at
+#: 17.2); left to run on, it evolved into a state whose density solve failed at step 19 825
+#: (t = 247).
+SLAB_MAX_STEPS = 10_000
 
-def _probes(speedups: dict, threads: int) -> dict:
-    """The record field of :func:`benchmarks.common.probe_speedups`: the speedups on
-    ``threads`` of the probes timed in the same blocks, by kind."""
-    return {"host_probe_speedups": speedups[threads]} if threads in speedups else {}
+
+def _probes(speedups: dict, samples: dict, rounds: dict, n: int, threads: int) -> dict:
+    """The record fields of the probes timed in the same blocks as the steps of ``n`` on
+    ``threads``: their speedups by kind (:func:`benchmarks.common.probe_speedups`), and
+    the steps' speedup in the full-core rounds (:func:`benchmarks.common.full_core_speedup`)."""
+    if threads not in speedups:
+        return {}
+    return {"host_probe_speedups": speedups[threads],
+            **full_core_speedup(samples, rounds, (n, 1), (n, threads), threads)}
 
 
 def run_hydro_step(settings: Settings) -> list[dict]:
@@ -96,7 +126,7 @@ def run_hydro_step(settings: Settings) -> list[dict]:
     tmp = tempfile.mkdtemp(prefix="slabsph_bench_")
     try:
         try:
-            sims, samples, out = _time_all_sizes(
+            sims, samples, rounds, out = _time_all_sizes(
                 "hydro_step", settings, settings.sizes,
                 lambda n, threads: hydro_simulation(n, threads, f"{tmp}/{n}_{threads}"))
         except Exception as exc:  # noqa: BLE001
@@ -110,7 +140,7 @@ def run_hydro_step(settings: Settings) -> list[dict]:
             rec = record("hydro_step", n, threads, s.pop("wall_s"), 1,
                          variant="soundwave box, 1% jitter", force_pairs=pairs,
                          evaluations_per_step=1, steps_taken=sim.clock.step, timing=_INTERLEAVED,
-                         **_probes(probes, threads), **s)
+                         **_probes(probes, samples, rounds, n, threads), **s)
             out.append(rec)
             log(_line(rec))
         del sims
@@ -135,8 +165,9 @@ def run_twofluid_step(settings: Settings) -> list[dict]:
     tmp = tempfile.mkdtemp(prefix="slabsph_bench_")
     try:
         try:
-            sims, samples, out = _time_all_sizes("twofluid_step", settings,
-                                                 settings.twofluid_sizes, make)
+            sims, samples, rounds, out = _time_all_sizes("twofluid_step", settings,
+                                                         settings.twofluid_sizes, make,
+                                                         max_steps=SLAB_MAX_STEPS)
         except Exception as exc:  # noqa: BLE001
             return [failed("twofluid_step", exc)]
         probes = probe_speedups(samples)
@@ -148,7 +179,7 @@ def run_twofluid_step(settings: Settings) -> list[dict]:
                          n_neutral=sim.neutrals.n,
                          n_ion=sim.ions.n if sim.ions is not None else 0,
                          steps_taken=sim.clock.step, timing=_INTERLEAVED,
-                         **_probes(probes, threads), **s)
+                         **_probes(probes, samples, rounds, n, threads), **s)
             out.append(rec)
             log(_line(rec))
         del sims
@@ -327,4 +358,14 @@ def _line(rec: dict) -> str:
             + f" x {rec['steps']} steps  "
             f"{rec['ns_per_particle_step']:8.1f} ns/particle-step"
             + (("  (probes " + ", ".join(f"{k} {v:.2f}" for k, v in rec["host_probe_speedups"].items()) + ")")
-               if "host_probe_speedups" in rec else ""))
+               if "host_probe_speedups" in rec else "")
+            + _full_core_text(rec))
+
+
+def _full_core_text(rec: dict) -> str:
+    """``  full-core rounds 5/9: speedup 1.93``, or nothing without the probes."""
+    if "host_full_core_rounds" not in rec:
+        return ""
+    full, of = rec["host_full_core_rounds"]
+    sp = rec["speedup_full_core_rounds"]
+    return f"  full-core rounds {full}/{of}" + (f": speedup {sp:.2f}" if sp is not None else "")

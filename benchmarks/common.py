@@ -37,6 +37,15 @@ class Settings:
     notes: list = field(default_factory=list)
 
     @property
+    def full_core_rounds(self) -> int:
+        """Full-core rounds (:func:`full_core_rounds`) the step cases keep interleaving for,
+        beyond ``min_time``, until :attr:`max_rounds_s` (none with ``--quick``)."""
+        return 0 if self.quick else 3
+
+    #: Wall-time cap (seconds) of a step case's rounds while it waits for full-core rounds.
+    max_rounds_s: float = 120.0
+
+    @property
     def sizes(self) -> list[int]:
         """N of the density and hydro_step cases."""
         return [1_000, 10_000] if self.quick else [1_000, 10_000, 100_000, 1_000_000]
@@ -79,26 +88,39 @@ def time_samples(fn: Callable[[], object], settings: Settings, setup: Callable[[
 INTERLEAVE_BLOCK_S = 0.15
 
 
-def time_interleaved(fns: dict, settings: Settings, warmup: int = 1) -> dict:
+def time_interleaved(fns: dict, settings: Settings, warmup: int = 1,
+                     rounds: dict | None = None, until: Callable[[dict, dict], bool] | None = None,
+                     max_s: float = float("inf")) -> dict:
     """:func:`time_samples` of several configurations at once: ``fns[key] = (threads, call)``,
     a call to time with that many Numba threads (the keys are, for example, particle
-    number and thread count). Blocks of calls (about :data:`INTERLEAVE_BLOCK_S` each, after
-    one untimed call that wakes the threads) alternate between the configurations until
-    each has its ``settings.min_time`` and ``settings.min_repeats``. On a shared machine
-    whose speed drifts from minute to minute all series then see the same phases, so that
-    their ratios (the speedup of the threads, the flatness of the cost in N) are not biased
-    by the drift."""
+    number and thread count). Rounds of blocks of calls (about :data:`INTERLEAVE_BLOCK_S`
+    each, after one untimed call that wakes the threads), one block of every configuration
+    in the order of ``fns``, repeat until each has its ``settings.min_time`` and
+    ``settings.min_repeats``. On a shared machine whose speed drifts from minute to minute
+    all series then see the same phases, so that their ratios (the speedup of the threads,
+    the flatness of the cost in N) are not biased by the drift. ``rounds``, if given, gets
+    the round of each sample (``rounds[key][i]`` that of ``samples[key][i]``). ``until``:
+    more rounds, after those, until ``until(samples, rounds)`` holds or ``max_s`` seconds
+    have passed since the first."""
     for threads, fn in fns.values():
         numba.set_num_threads(threads)
         for _ in range(warmup):
             fn()
     samples = {key: [] for key in fns}
+    in_round = {key: [] for key in fns}
     totals = dict.fromkeys(fns, 0.0)
 
     def pending():
         return [k for k in fns if totals[k] < settings.min_time or len(samples[k]) < settings.min_repeats]
 
-    while pending():
+    def more():
+        if pending():
+            return True
+        return until is not None and time.perf_counter() - start < max_s and not until(samples, in_round)
+
+    n_round = 0
+    start = time.perf_counter()
+    while more():
         for key, (threads, fn) in fns.items():
             numba.set_num_threads(threads)
             fn()
@@ -108,8 +130,12 @@ def time_interleaved(fns: dict, settings: Settings, warmup: int = 1) -> dict:
                 fn()
                 dt = time.perf_counter() - t0
                 samples[key].append(dt)
+                in_round[key].append(n_round)
                 block += dt
             totals[key] += block
+        n_round += 1
+    if rounds is not None:
+        rounds.update(in_round)
     return samples
 
 
@@ -125,22 +151,32 @@ def summarise(samples: list[float]) -> dict:
 
 
 # --------------------------------------------------------------------------------------
-# what the host allowed: two probes timed with the step cases
+# what the host allowed: probes timed with the step cases
 # --------------------------------------------------------------------------------------
 
-#: 1-thread wall time of one call of the compute probe (seconds): some steps of the step
-#: cases at N = 1e5.
+#: 1-thread wall time of one call of the compute and throughput probes (seconds): some
+#: steps of the step cases at N = 1e5.
 PROBE_S = 0.005
-#: Equal chains of the compute probe: a multiple of 24 (an equal share for 1, 2, 3, 4, ..
-#: threads).
+#: Equal chains of the compute probe, and groups of lanes of the throughput probe: a
+#: multiple of 24 (an equal share for 1, 2, 3, 4, .. threads).
 _PROBE_CHAINS = 48
+#: Independent lanes of each group of the throughput probe: 12 AVX2 registers of 4, enough
+#: multiply-add chains in flight to keep every floating-point pipe of a core busy.
+_PROBE_LANES = 48
 #: Elements of each of the memory probe's three arrays: 3 x 32 MiB, three times the L3
 #: cache of this kind of machine (about 5 ms a call on 1 thread).
 _PROBE_STREAM = 4 * 1024 * 1024
 #: First element of the keys of the probes' samples among a case's (:func:`with_probes`).
 PROBE = "probe"
 #: The probes, in the order the report shows them.
-PROBE_KINDS = ("compute", "memory")
+PROBE_KINDS = ("compute", "throughput", "memory")
+#: Last element of the key of the throughput probe's second block in each round
+#: (:func:`with_probes`): the first opens the round, the second closes it.
+ROUND_END = "end"
+#: A round of the interleaved blocks is a *full-core round* on ``threads`` threads when the
+#: throughput probe reached at least this fraction of ``threads`` in both its blocks
+#: (:func:`full_core_rounds`).
+FULL_CORE_FRACTION = 0.9
 
 
 @numba.njit(parallel=True, cache=True)
@@ -155,58 +191,155 @@ def _probe_chains(out, reps):
 
 
 @numba.njit(parallel=True, cache=True)
+def _probe_lanes(out, reps):
+    """``out`` in groups of :data:`_PROBE_LANES`: each lane ``reps`` multiply-adds, the lanes
+    of a group independent and vectorised (no memory traffic beyond the core's L1: bound
+    by the throughput of its floating-point pipes, which two hardware threads of one core
+    share)."""
+    lanes = _PROBE_LANES
+    for g in numba.prange(out.shape[0] // lanes):
+        acc = np.empty(lanes)
+        for j in range(lanes):
+            acc[j] = 1.0 + 1e-3 * (g * lanes + j)
+        for _ in range(reps):
+            for j in range(lanes):
+                acc[j] = acc[j] * 0.999999 + 1e-6
+        for j in range(lanes):
+            out[g * lanes + j] = acc[j]
+
+
+@numba.njit(parallel=True, cache=True)
 def _probe_triad(a, b, c, s):
     """The STREAM triad ``a = b + s c``: bound by the memory's bandwidth."""
     for i in numba.prange(a.shape[0]):
         a[i] = b[i] + s * c[i]
 
 
+def _calibrated_reps(fn, reps: int = 2_000) -> int:
+    """Repetitions that make ``fn(reps)`` last about :data:`PROBE_S` on the current threads
+    (after one untimed call that compiles or loads it)."""
+    fn(reps)
+    t0 = time.perf_counter()
+    fn(reps)
+    return max(100, int(reps * PROBE_S / max(time.perf_counter() - t0, 1e-6)))
+
+
 def parallel_probes() -> dict:
-    """Two perfectly parallel calls, by kind: ``compute``, :data:`_PROBE_CHAINS` equal chains
-    of dependent multiply-adds with no memory traffic, about :data:`PROBE_S` on one thread
-    (calibrated here); ``memory``, the STREAM triad over three arrays of
-    :data:`_PROBE_STREAM` elements. Timed in the same interleaved blocks as a case, their
-    speedups on more threads say what the machine allowed in those minutes: the compute
-    probe's falls below the thread count when the host takes a vCPU away, the memory
-    probe's (below the thread count even on an idle machine) when other tenants load the
-    shared cache and memory."""
-    out = np.empty(_PROBE_CHAINS)
+    """Three perfectly parallel calls, by kind, timed in the same interleaved blocks as a
+    case: their speedups on more threads say what the machine allowed in those minutes.
+
+    * ``compute``: :data:`_PROBE_CHAINS` chains of dependent multiply-adds (bound by the
+      latency of one operation, no memory traffic), about :data:`PROBE_S` on 1 thread
+      (calibrated here). Its speedup falls below the thread count when the host takes a
+      vCPU away.
+    * ``throughput``: as many groups of :data:`_PROBE_LANES` independent, vectorised
+      multiply-add chains, which keep every floating-point pipe of a core busy (as the
+      SPH sums do), about :data:`PROBE_S` on 1 thread. Its speedup also falls when two
+      vCPUs are the two hardware threads of one physical core, which then share its pipes;
+      the latency-bound ``compute`` probe does not see that.
+    * ``memory``: the STREAM triad over three arrays of :data:`_PROBE_STREAM` elements
+      (below the thread count even on an idle machine; lower when other tenants load the
+      shared cache and memory).
+    """
+    chains, lanes = np.empty(_PROBE_CHAINS), np.empty(_PROBE_CHAINS * _PROBE_LANES)
     a, b, c = np.zeros(_PROBE_STREAM), np.ones(_PROBE_STREAM), np.ones(_PROBE_STREAM)
     before = numba.get_num_threads()
     numba.set_num_threads(1)
     try:
-        reps = 20_000
-        _probe_chains(out, reps)                  # compile or load, untimed
-        _probe_triad(a, b, c, 0.5)                # ... and first touch of the arrays
-        t0 = time.perf_counter()
-        _probe_chains(out, reps)
-        reps = max(1_000, int(reps * PROBE_S / max(time.perf_counter() - t0, 1e-6)))
+        chain_reps = _calibrated_reps(lambda r: _probe_chains(chains, r), 20_000)
+        lane_reps = _calibrated_reps(lambda r: _probe_lanes(lanes, r))
+        _probe_triad(a, b, c, 0.5)                # compile or load, and first touch, untimed
     finally:
         numba.set_num_threads(before)
-    return {"compute": lambda: _probe_chains(out, reps), "memory": lambda: _probe_triad(a, b, c, 0.5)}
+    return {"compute": lambda: _probe_chains(chains, chain_reps),
+            "throughput": lambda: _probe_lanes(lanes, lane_reps),
+            "memory": lambda: _probe_triad(a, b, c, 0.5)}
 
 
 def with_probes(fns: dict, settings: Settings) -> dict:
     """``fns`` of :func:`time_interleaved` plus each probe on each thread count, keyed
-    ``(PROBE, kind, threads)``, when 1 thread and more are timed."""
+    ``(PROBE, kind, threads)``, when 1 thread and more are timed. The throughput probe
+    opens each round and, keyed ``(PROBE, "throughput", threads, ROUND_END)``, closes it,
+    so that :func:`full_core_rounds` can tell the rounds in which the host gave every
+    thread a core of its own from start to end."""
     if 1 not in settings.threads or max(settings.threads) < 2:
         return fns
     probes = parallel_probes()
-    return {**fns, **{(PROBE, kind, t): (t, probes[kind]) for kind in PROBE_KINDS
-                      for t in settings.threads}}
+    threads = settings.threads
+    return {**{(PROBE, "throughput", t): (t, probes["throughput"]) for t in threads},
+            **fns,
+            **{(PROBE, kind, t): (t, probes[kind]) for kind in ("compute", "memory") for t in threads},
+            **{(PROBE, "throughput", t, ROUND_END): (t, probes["throughput"]) for t in threads}}
+
+
+def _probe_samples(samples: dict, kind: str, threads: int) -> list[float]:
+    """Every sample of the probe ``kind`` on ``threads`` (both blocks of a round, for the
+    throughput probe)."""
+    return [x for key, s in samples.items()
+            if isinstance(key, tuple) and len(key) >= 3 and key[:3] == (PROBE, kind, threads)
+            for x in s]
 
 
 def probe_speedups(samples: dict) -> dict:
     """``{threads: {kind: median 1-thread time / median time on threads}}`` of the probes'
     samples in ``samples`` (from :func:`time_interleaved` of :func:`with_probes`), for
-    threads > 1."""
+    threads > 1, kinds in the order of :data:`PROBE_KINDS`."""
+    multi = sorted({key[2] for key in samples
+                    if isinstance(key, tuple) and len(key) >= 3 and key[0] == PROBE and key[2] > 1})
     out: dict = {}
-    for key, s in samples.items():
-        if isinstance(key, tuple) and len(key) == 3 and key[0] == PROBE and key[2] > 1 and s:
-            one = samples.get((PROBE, key[1], 1))
-            if one:
-                out.setdefault(key[2], {})[key[1]] = statistics.median(one) / statistics.median(s)
+    for t in multi:
+        for kind in PROBE_KINDS:
+            one, many = _probe_samples(samples, kind, 1), _probe_samples(samples, kind, t)
+            if one and many:
+                out.setdefault(t, {})[kind] = statistics.median(one) / statistics.median(many)
     return out
+
+
+def _in_rounds(samples: list[float], rounds: list[int], keep) -> list[float]:
+    return [x for x, r in zip(samples, rounds) if r in keep]
+
+
+def full_core_rounds(samples: dict, rounds: dict, threads: int) -> tuple[list[int], int]:
+    """``(full, n_rounds)``: the rounds of :func:`time_interleaved` (``rounds`` as it
+    returns them) in which the throughput probe's speedup on ``threads`` reached
+    :data:`FULL_CORE_FRACTION` of ``threads`` in the block that opens the round and in the
+    one that closes it (medians of each block), and how many rounds there were. In the
+    other rounds the host gave the threads less than a core each: two vCPUs that are the
+    hardware threads of one core, or a vCPU taken away."""
+    n_rounds = 1 + max((max(r) for r in rounds.values() if r), default=-1)
+    full = []
+    for r in range(n_rounds):
+        ok = True
+        for place in ((), (ROUND_END,)):
+            one = _in_rounds(samples.get((PROBE, "throughput", 1, *place), []),
+                             rounds.get((PROBE, "throughput", 1, *place), []), {r})
+            many = _in_rounds(samples.get((PROBE, "throughput", threads, *place), []),
+                              rounds.get((PROBE, "throughput", threads, *place), []), {r})
+            if not one or not many or (statistics.median(one) / statistics.median(many)
+                                        < FULL_CORE_FRACTION * threads):
+                ok = False
+                break
+        if ok:
+            full.append(r)
+    return full, n_rounds
+
+
+def full_core_speedup(samples: dict, rounds: dict, one_key, many_key, threads: int) -> dict:
+    """The record fields of the speedup of ``many_key`` (on ``threads``) over ``one_key``
+    (1 thread) in the full-core rounds (:func:`full_core_rounds`):
+    ``host_full_core_rounds`` ``[full, of]`` and ``speedup_full_core_rounds``, the median
+    1-thread time over the median ``threads`` time of the samples in those rounds (None if
+    there are none), with the criterion's ``full_core_fraction``. Empty without the
+    probes' blocks."""
+    if (PROBE, "throughput", threads) not in samples or one_key not in samples:
+        return {}
+    full, n_rounds = full_core_rounds(samples, rounds, threads)
+    keep = set(full)
+    one = _in_rounds(samples[one_key], rounds[one_key], keep)
+    many = _in_rounds(samples[many_key], rounds[many_key], keep)
+    speedup = statistics.median(one) / statistics.median(many) if one and many else None
+    return {"host_full_core_rounds": [len(full), n_rounds], "speedup_full_core_rounds": speedup,
+            "full_core_fraction": FULL_CORE_FRACTION}
 
 
 # --------------------------------------------------------------------------------------

@@ -256,6 +256,7 @@ def main(argv=None) -> int:
         "command": [sys.executable, "-m", "benchmarks", *(sys.argv[1:] if argv is None else argv)],
         "quick": args.quick,
         "settings": {"threads": threads, "seed_threads": seed_threads, "min_time_s": min_time, "min_repeats": settings.min_repeats,
+                     "full_core_rounds": settings.full_core_rounds, "max_rounds_s": settings.max_rounds_s,
                      "cases": list(cases), "notes": notes},
         "machine": {**machine_info(), "load_average_start": load_start, "load_average_end": _loadavg()},
         "results": results,

@@ -153,6 +153,53 @@ def test_host_probes_are_shown_but_do_not_decide():
     assert "(2 threads: compute 1.97, memory 1.45)" in md, md
 
 
+def _full_core_pair(case, n, all_rounds, full, of, in_full):
+    one = rec(case, n, 1, 30.0)
+    two = rec(case, n, 2, 30.0 / all_rounds, host_full_core_rounds=[full, of],
+              speedup_full_core_rounds=in_full, full_core_fraction=0.9,
+              host_probe_speedups={"compute": 1.98, "throughput": 1.40, "memory": 1.45})
+    return [one, two]
+
+
+def test_speedup_target_is_judged_on_the_full_core_rounds():
+    """Where the records have them, the speedup in the rounds in which the throughput probe
+    showed each thread a core of its own decides: it passes or fails whatever the speedup
+    over all rounds; with too few such rounds (and no failure) the target is host-limited,
+    never PASS."""
+    def target(recs, settings=None):
+        doc = {"schema": 1, "results": recs, **({"settings": settings} if settings else {})}
+        (t,) = [t for t in report.targets(doc) if t["id"] == "hydro_speedup"]
+        return t
+
+    recs = (_full_core_pair("hydro_step", 100_000, 1.5, 4, 9, 1.92)
+            + _full_core_pair("hydro_step", 1_000_000, 1.6, 3, 9, 1.85))
+    t = target(recs)
+    assert t["status"] == "PASS" and t["measured"] == pytest.approx(1.85), t
+    assert "1.85 in the full-core rounds (worst: N = 1e6, 3 of 9 rounds), all rounds 1.60" in t["value"], t
+    assert "host probes compute 1.98, throughput 1.40, memory 1.45" in t["note"], t
+
+    recs = (_full_core_pair("hydro_step", 100_000, 1.9, 4, 9, 1.75)
+            + _full_core_pair("hydro_step", 1_000_000, 1.9, 3, 9, 1.85))
+    t = target(recs)
+    assert t["status"] == "FAIL" and t["measured"] == pytest.approx(1.75), t
+
+    recs = (_full_core_pair("hydro_step", 100_000, 1.5, 2, 9, 1.95)
+            + _full_core_pair("hydro_step", 1_000_000, 1.6, 5, 9, 1.90))
+    t = target(recs)
+    assert t["status"] == "host-limited", t
+    assert "2 of 9 rounds at N = 1e5 (fewer than 3); all rounds 1.50" in t["note"], t
+    # the number of rounds wanted comes from the run's settings when it has them
+    assert target(recs, {"full_core_rounds": 2})["status"] == "PASS"
+    # a failure elsewhere is a failure, host-limited or not
+    recs[3]["speedup_full_core_rounds"] = 1.70
+    assert target(recs)["status"] == "FAIL"
+
+    md = report.render_markdown({"schema": 1, "results": recs})
+    assert "1 FAIL" in md and "*host-limited*" in md, md
+    assert "| 1.95 (2 of 9) |" in md, md
+    assert "speedup of at least 0.9 per thread" in md, md
+
+
 def test_targets_flip_with_the_value(results):
     bad = copy.deepcopy(results)
     for r in bad["results"]:

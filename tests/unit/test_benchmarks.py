@@ -123,10 +123,14 @@ def test_case_contents(quick_results):
     for r in steps:
         if r["threads"] > 1 and 1 in {s["threads"] for s in steps}:
             got = r["host_probe_speedups"]
-            assert set(got) == {"compute", "memory"}, r
+            assert set(got) == {"compute", "throughput", "memory"}, r
             assert all(0.2 < v <= r["threads"] * 1.2 for v in got.values()), r
+            full, of = r["host_full_core_rounds"]
+            assert 0 <= full <= of and of >= 1, r
+            assert (r["speedup_full_core_rounds"] is None) == (full == 0), r
         else:
             assert "host_probe_speedups" not in r, r
+            assert "host_full_core_rounds" not in r, r
     for r in (r for r in ok if r["case"] == "memory"):
         assert r["bytes_per_particle"] > 0, r
     for r in (r for r in ok if r["case"] == "c_reference"):
@@ -137,10 +141,91 @@ def test_case_contents(quick_results):
 
 
 def test_probe_speedups():
-    """Each probe's speedup: its median 1-thread time over its median on each thread count."""
-    from benchmarks.common import PROBE, probe_speedups
+    """Each probe's speedup: its median 1-thread time over its median on each thread count;
+    the throughput probe's two blocks of each round count as one series."""
+    from benchmarks.common import PROBE, ROUND_END, probe_speedups
 
     samples = {(PROBE, "compute", 1): [4.0, 5.0, 9.0], (PROBE, "compute", 2): [2.0, 2.5, 20.0],
+               (PROBE, "throughput", 1): [3.0], (PROBE, "throughput", 1, ROUND_END): [3.0],
+               (PROBE, "throughput", 2): [1.0], (PROBE, "throughput", 2, ROUND_END): [2.0, 2.0],
                (PROBE, "memory", 1): [3.0], (PROBE, "memory", 2): [2.0], (100_000, 2): [1.0]}
-    assert probe_speedups(samples) == {2: {"compute": 2.0, "memory": 1.5}}
+    assert probe_speedups(samples) == {2: {"compute": 2.0, "throughput": 1.5, "memory": 1.5}}
+    assert list(probe_speedups(samples)[2]) == ["compute", "throughput", "memory"]
     assert probe_speedups({(100_000, 1): [1.0]}) == {}
+
+
+def _rounds_fixture(probe_2t, step_1t, step_2t, n_per_block=3):
+    """Samples and rounds of :func:`benchmarks.common.time_interleaved` as it would record
+    them: per round, the throughput probe's opening and closing blocks (1 s on 1 thread,
+    ``probe_2t[r]`` = (opening, closing) on 2) and blocks of one step on 1 and 2 threads."""
+    from benchmarks.common import PROBE, ROUND_END
+
+    samples, rounds = {}, {}
+
+    def block(key, value, r):
+        samples.setdefault(key, []).extend([value] * n_per_block)
+        rounds.setdefault(key, []).extend([r] * n_per_block)
+
+    for r, (opening, closing) in enumerate(probe_2t):
+        block((PROBE, "throughput", 1), 1.0, r)
+        block((PROBE, "throughput", 2), opening, r)
+        block((7, 1), step_1t[r], r)
+        block((7, 2), step_2t[r], r)
+        block((PROBE, "throughput", 1, ROUND_END), 1.0, r)
+        block((PROBE, "throughput", 2, ROUND_END), closing, r)
+    return samples, rounds
+
+
+def test_full_core_rounds_need_the_probe_at_both_ends():
+    """A round is a full-core round when the throughput probe reached 0.9 per thread in
+    the block that opened it and in the one that closed it; the step's speedup in those
+    rounds is the ratio of the medians of their samples only."""
+    from benchmarks.common import FULL_CORE_FRACTION, full_core_rounds, full_core_speedup
+
+    assert FULL_CORE_FRACTION == 0.9
+    two_cores, one_core = 1.0 / 1.95, 1.0 / 1.25       # probe times on 2 threads (1 s on 1)
+    limit = 1.0 / 1.8 - 1e-9                           # a speedup of exactly 0.9 x 2, just inside
+    probe = [(two_cores, two_cores), (one_core, one_core), (two_cores, one_core),
+             (one_core, two_cores), (limit, two_cores), (two_cores, 1.0 / 1.79)]
+    step_1t = [10.0, 7.0, 8.0, 8.0, 10.0, 9.0]
+    step_2t = [10.0 / 1.9, 7.0 / 1.2, 8.0 / 1.4, 8.0 / 1.4, 10.0 / 1.9, 9.0 / 1.7]
+    samples, rounds = _rounds_fixture(probe, step_1t, step_2t)
+    full, n_rounds = full_core_rounds(samples, rounds, 2)
+    assert (full, n_rounds) == ([0, 4], 6), (full, n_rounds)
+    got = full_core_speedup(samples, rounds, (7, 1), (7, 2), 2)
+    assert got["host_full_core_rounds"] == [2, 6], got
+    assert got["speedup_full_core_rounds"] == pytest.approx(1.9, rel=1e-12), got
+    assert got["full_core_fraction"] == 0.9
+    # the same samples over all rounds: a lower speedup, which the rounds of one core pull down
+    import statistics
+    everything = statistics.median(samples[7, 1]) / statistics.median(samples[7, 2])
+    assert everything < 1.8, everything
+    # no full-core round: no speedup; no probe blocks at all: no fields
+    samples, rounds = _rounds_fixture([(one_core, one_core)] * 3, [1.0] * 3, [0.5] * 3)
+    assert full_core_speedup(samples, rounds, (7, 1), (7, 2), 2) == {
+        "host_full_core_rounds": [0, 3], "speedup_full_core_rounds": None, "full_core_fraction": 0.9}
+    assert full_core_speedup({(7, 1): [1.0], (7, 2): [0.5]}, {(7, 1): [0], (7, 2): [0]},
+                             (7, 1), (7, 2), 2) == {}
+
+
+def test_interleaved_rounds_and_the_wait_for_full_core_rounds():
+    """:func:`benchmarks.common.time_interleaved` gives every sample its round, runs every
+    configuration once per round, and with ``until`` adds rounds until it holds (or until
+    ``max_s``)."""
+    from benchmarks.common import Settings, time_interleaved
+
+    settings = Settings(quick=True, threads=[1], min_time=0.0, min_repeats=1)
+    fns = {"a": (1, lambda: time.sleep(0.01)), "b": (1, lambda: time.sleep(0.01))}
+    rounds: dict = {}
+    samples = time_interleaved(fns, settings, warmup=0, rounds=rounds,
+                               until=lambda s, r: max(r["a"]) >= 4)
+    assert max(rounds["a"]) == 4 and max(rounds["b"]) == 4, rounds
+    assert len(rounds["a"]) == len(samples["a"]) and rounds["a"] == sorted(rounds["a"])
+    assert set(rounds["a"]) == set(range(5)), rounds["a"]
+    rounds = {}
+    t0 = time.perf_counter()
+    time_interleaved(fns, settings, warmup=0, rounds=rounds, until=lambda s, r: False, max_s=0.5)
+    took = time.perf_counter() - t0
+    # (a round is two blocks of about 0.15 s: the one running at max_s is finished)
+    assert took < 0.5 + 2 * 0.2 + 0.3, f"max_s = 0.5 s did not stop the rounds: {took:.2f} s"
+    assert max(rounds["a"]) >= 1, rounds["a"]
