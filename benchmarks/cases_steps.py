@@ -65,50 +65,71 @@ def seed_overrides(n_total: int | None, threads: int, outdir: str, t_end: float 
     return out
 
 
+class _Stepper:
+    """The timed call of one size and thread count: a step of its simulation, which is set
+    up again (untimed, before a block) once it has taken ``restart_after`` steps."""
+
+    def __init__(self, make, n: int, threads: int, restart_after: int | None):
+        self.make, self.n, self.threads, self.restart_after = make, n, threads, restart_after
+        self.sim = make(n, threads)
+        self.steps_before = 0          # steps of the simulations it has replaced
+        self.restarts = 0
+
+    def __call__(self):
+        self.sim.step()
+
+    def prepare(self):
+        if self.restart_after is not None and self.sim.clock.step >= self.restart_after:
+            self.steps_before += self.sim.clock.step
+            self.restarts += 1
+            self.sim = self.make(self.n, self.threads)
+
+    @property
+    def steps_taken(self) -> int:
+        return self.steps_before + self.sim.clock.step
+
+
 def _time_all_sizes(case: str, settings: Settings, sizes, make,
-                    max_steps: int | None = None) -> tuple[dict, dict, dict, list]:
+                    restart_after: int | None = None) -> tuple[dict, dict, dict, list]:
     """Simulations ``make(n, threads)`` for every size and thread count, their steps timed
     in interleaved blocks (:func:`benchmarks.common.time_interleaved`), so that the cost per
     particle at different N and the 2-thread speedup compare samples from the same minutes.
     The rounds go on until each thread count > 1 has ``settings.full_core_rounds``
     full-core rounds (:func:`benchmarks.common.full_core_rounds`), for at most
-    ``settings.max_rounds_s`` and (if given) until a simulation has taken ``max_steps``
-    steps. Returns the simulations, the samples by ``(n, threads)`` (and
-    the probes'), the round of each sample, and failure records of the sizes that could
-    not be set up."""
-    sims, failures = {}, []
+    ``settings.max_rounds_s``; a simulation that has taken ``restart_after`` steps (if
+    given) starts again before its next block. Returns the :class:`_Stepper` of each
+    ``(n, threads)``, the samples by ``(n, threads)`` (and the probes'), the round of each
+    sample, and failure records of the sizes that could not be set up."""
+    steppers, failures = {}, []
     for n in sizes:
         try:
             for threads in settings.threads:
-                sims[n, threads] = make(n, threads)
+                steppers[n, threads] = _Stepper(make, n, threads, restart_after)
         except Exception as exc:  # noqa: BLE001
             failures.append(failed(case, exc, n=n))
             for threads in settings.threads:
-                sims.pop((n, threads), None)
+                steppers.pop((n, threads), None)
     multi = [t for t in settings.threads if t > 1]
 
     def enough(samples, rounds):
-        if max_steps is not None and max(sim.clock.step for sim in sims.values()) >= max_steps:
-            return True
         return all(len(full_core_rounds(samples, rounds, t)[0]) >= settings.full_core_rounds
                    for t in multi)
 
     rounds: dict = {}
-    fns = with_probes({key: (key[1], sim.step) for key, sim in sims.items()}, settings)
+    fns = with_probes({key: (key[1], st, st.prepare) for key, st in steppers.items()}, settings)
     samples = time_interleaved(fns, settings, rounds=rounds,
                                until=enough if multi and 1 in settings.threads
                                and settings.full_core_rounds else None,
                                max_s=settings.max_rounds_s)
-    return sims, samples, rounds, failures
+    return steppers, samples, rounds, failures
 
 
 _INTERLEAVED = "interleaved with the other thread counts and sizes"
 
-#: Steps after which ``twofluid_step`` stops waiting for full-core rounds: the seed slab of
-#: N = 1e3 (some 500 steps a block) reaches t = 35 in 10 000 steps (the paper's run ends at
-#: 17.2); left to run on, it evolved into a state whose density solve failed at step 19 825
-#: (t = 247).
-SLAB_MAX_STEPS = 10_000
+#: Steps after which a seed slab of ``twofluid_step`` starts again: that of N = 1e3 (some
+#: 500 steps a block) reaches t = 35 in 10 000 steps (the paper's run ends at 17.2); left to
+#: run on, it evolved into a state whose density solve failed at step 19 825 (t = 247).
+SLAB_RESTART_STEPS = 10_000
 
 
 def _probes(speedups: dict, samples: dict, rounds: dict, n: int, threads: int) -> dict:
@@ -126,24 +147,25 @@ def run_hydro_step(settings: Settings) -> list[dict]:
     tmp = tempfile.mkdtemp(prefix="slabsph_bench_")
     try:
         try:
-            sims, samples, rounds, out = _time_all_sizes(
+            steppers, samples, rounds, out = _time_all_sizes(
                 "hydro_step", settings, settings.sizes,
                 lambda n, threads: hydro_simulation(n, threads, f"{tmp}/{n}_{threads}"))
         except Exception as exc:  # noqa: BLE001
             return [failed("hydro_step", exc)]
         probes = probe_speedups(samples)
-        for (n, threads), sim in sims.items():
+        for (n, threads), st in steppers.items():
+            sim = st.sim
             s = summarise(samples[n, threads])
             lay = sim.hydro.layout
             zext = lay.extend_position(sim.neutrals.z)
             pairs = count_force_pairs(zext, lay.extend(sim.neutrals.h), lay.first, lay.last)
             rec = record("hydro_step", n, threads, s.pop("wall_s"), 1,
                          variant="soundwave box, 1% jitter", force_pairs=pairs,
-                         evaluations_per_step=1, steps_taken=sim.clock.step, timing=_INTERLEAVED,
+                         evaluations_per_step=1, steps_taken=st.steps_taken, timing=_INTERLEAVED,
                          **_probes(probes, samples, rounds, n, threads), **s)
             out.append(rec)
             log(_line(rec))
-        del sims
+        del steppers
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
         numba.set_num_threads(max(settings.threads))
@@ -165,24 +187,25 @@ def run_twofluid_step(settings: Settings) -> list[dict]:
     tmp = tempfile.mkdtemp(prefix="slabsph_bench_")
     try:
         try:
-            sims, samples, rounds, out = _time_all_sizes("twofluid_step", settings,
-                                                         settings.twofluid_sizes, make,
-                                                         max_steps=SLAB_MAX_STEPS)
+            steppers, samples, rounds, out = _time_all_sizes(
+                "twofluid_step", settings, settings.twofluid_sizes, make,
+                restart_after=SLAB_RESTART_STEPS)
         except Exception as exc:  # noqa: BLE001
             return [failed("twofluid_step", exc)]
         probes = probe_speedups(samples)
-        for (n, threads), sim in sims.items():
+        for (n, threads), st in steppers.items():
+            sim = st.sim
             n_all = sim.neutrals.n + (sim.ions.n if sim.ions is not None else 0)
             s = summarise(samples[n, threads])
             rec = record("twofluid_step", n_all, threads, s.pop("wall_s"), 1,
                          variant="seed_paper.toml, explicit AD", ad_integrator="explicit",
                          n_neutral=sim.neutrals.n,
                          n_ion=sim.ions.n if sim.ions is not None else 0,
-                         steps_taken=sim.clock.step, timing=_INTERLEAVED,
+                         steps_taken=st.steps_taken, restarts=st.restarts, timing=_INTERLEAVED,
                          **_probes(probes, samples, rounds, n, threads), **s)
             out.append(rec)
             log(_line(rec))
-        del sims
+        del steppers
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
         numba.set_num_threads(max(settings.threads))

@@ -91,9 +91,10 @@ INTERLEAVE_BLOCK_S = 0.15
 def time_interleaved(fns: dict, settings: Settings, warmup: int = 1,
                      rounds: dict | None = None, until: Callable[[dict, dict], bool] | None = None,
                      max_s: float = float("inf")) -> dict:
-    """:func:`time_samples` of several configurations at once: ``fns[key] = (threads, call)``,
-    a call to time with that many Numba threads (the keys are, for example, particle
-    number and thread count). Rounds of blocks of calls (about :data:`INTERLEAVE_BLOCK_S`
+    """:func:`time_samples` of several configurations at once: ``fns[key] = (threads, call)``
+    or ``(threads, call, prepare)``, a call to time with that many Numba threads (the keys
+    are, for example, particle number and thread count), and what to run untimed before each
+    of its blocks. Rounds of blocks of calls (about :data:`INTERLEAVE_BLOCK_S`
     each, after one untimed call that wakes the threads), one block of every configuration
     in the order of ``fns``, repeat until each has its ``settings.min_time`` and
     ``settings.min_repeats``. On a shared machine whose speed drifts from minute to minute
@@ -102,7 +103,8 @@ def time_interleaved(fns: dict, settings: Settings, warmup: int = 1,
     the round of each sample (``rounds[key][i]`` that of ``samples[key][i]``). ``until``:
     more rounds, after those, until ``until(samples, rounds)`` holds or ``max_s`` seconds
     have passed since the first."""
-    for threads, fn in fns.values():
+    fns = {key: (spec[0], spec[1], spec[2] if len(spec) > 2 else None) for key, spec in fns.items()}
+    for threads, fn, _ in fns.values():
         numba.set_num_threads(threads)
         for _ in range(warmup):
             fn()
@@ -121,8 +123,10 @@ def time_interleaved(fns: dict, settings: Settings, warmup: int = 1,
     n_round = 0
     start = time.perf_counter()
     while more():
-        for key, (threads, fn) in fns.items():
+        for key, (threads, fn, prepare) in fns.items():
             numba.set_num_threads(threads)
+            if prepare is not None:
+                prepare()
             fn()
             block = 0.0
             while block < INTERLEAVE_BLOCK_S:

@@ -229,3 +229,39 @@ def test_interleaved_rounds_and_the_wait_for_full_core_rounds():
     # (a round is two blocks of about 0.15 s: the one running at max_s is finished)
     assert took < 0.5 + 2 * 0.2 + 0.3, f"max_s = 0.5 s did not stop the rounds: {took:.2f} s"
     assert max(rounds["a"]) >= 1, rounds["a"]
+
+
+def test_prepare_runs_before_every_block_and_restarts_a_long_simulation():
+    """``(threads, call, prepare)``: ``prepare`` runs untimed before each block; the step
+    cases' ``_Stepper`` uses it to set a simulation up again once it has taken its steps."""
+    from benchmarks.cases_steps import _Stepper
+    from benchmarks.common import Settings, time_interleaved
+
+    class Clock:
+        step = 0
+
+    class FakeSim:
+        def __init__(self):
+            self.clock = Clock()
+
+        def step(self):
+            time.sleep(0.01)
+            self.clock.step += 1
+
+    made = []
+
+    def make(n, threads):
+        made.append((n, threads))
+        return FakeSim()
+
+    st = _Stepper(make, 5, 1, restart_after=20)
+    settings = Settings(quick=True, threads=[1], min_time=0.0, min_repeats=1)
+    rounds: dict = {}
+    samples = time_interleaved({"a": (1, st, st.prepare)}, settings, warmup=0, rounds=rounds,
+                               until=lambda s, r: max(r["a"]) >= 5)
+    # 6 blocks of some 15 steps (one untimed): a restart before each block after 20 steps
+    blocks = max(rounds["a"]) + 1
+    assert blocks == 6, rounds["a"]
+    assert st.steps_taken == len(samples["a"]) + blocks, (st.steps_taken, len(samples["a"]))
+    assert st.restarts >= 2 and len(made) == 1 + st.restarts, (st.restarts, made)
+    assert st.sim.clock.step < 20 + 20, st.sim.clock.step
