@@ -577,17 +577,21 @@ def _speedup_target(tid, text, recs, sizes, rounds_min=FULL_CORE_ROUNDS_MIN):
     and end of the round, showed each thread a core of its own): the target is about two
     cores, and in the other rounds a perfectly parallel loop falls short of it too. With
     fewer than ``rounds_min`` such rounds at some N, and no failure elsewhere, the status is
-    "host-limited". The speedup over all rounds, that of the
-    fastest samples and the probes' are shown either way."""
+    "host-limited". The speedup over all rounds, that of the fastest samples and the
+    probes' are shown either way."""
     sp = {n: s for (n, t), s in _speedups(recs).items() if t == 2 and n and n >= sizes[0]}
     if not sp:
         return _target(tid, text, None, "-", None, note=f"no 1- and 2-thread pair at N >= {fmt_n(sizes[0])}")
     by = _by_n_threads(recs)
     full = {n: _full_core(by[n, 2]) for n in sp}
-    judged = {n: (f[2] if f[0] is not None and f[0] >= rounds_min else None)
-              if f is not None else sp[n] for n, f in full.items()}
-    limited = [n for n, v in judged.items() if v is None]
-    scored = {n: v for n, v in judged.items() if v is not None}
+    scored, limited = {}, []       # the speedup that decides, by N; the N with too few rounds
+    for n, f in full.items():
+        if f is None:              # (no probe in the run: all its rounds)
+            scored[n] = sp[n]
+        elif f[0] is not None and f[0] >= rounds_min and f[2] is not None:
+            scored[n] = f[2]
+        else:
+            limited.append(n)
     n_worst = min(scored, key=scored.get) if scored else min(sp, key=sp.get)
     v = scored.get(n_worst)
     f = full[n_worst]
