@@ -64,6 +64,26 @@ class HydroParams:
         return self.alpha if self.switch == 0 else self.alpha_min
 
 
+def unphysical_state(ps) -> str:
+    """What makes the neutrals' state unphysical, for the message of a failed density solve:
+    the positions, velocities and internal energies that are not finite, and internal
+    energies at or below zero (the sound speed of such a particle is NaN, and so is every
+    rate it enters). ``""`` when there are none. Only on the error path: it costs passes over
+    the particles."""
+    facts = []
+    for name in ("z", "v", "u"):
+        bad = ~np.isfinite(getattr(ps, name))
+        if bad.any():
+            facts.append(f"{int(bad.sum())} neutrals with a non-finite {name} "
+                         f"(the first, id {int(ps.ids[int(np.argmax(bad))])})")
+    u = np.where(np.isfinite(ps.u), ps.u, np.inf)
+    low = int(np.argmin(u))
+    if u[low] <= 0.0:
+        facts.append(f"{int(np.count_nonzero(u <= 0.0))} neutrals with u <= 0 (the lowest, "
+                     f"u = {u[low]:.4g} at id {int(ps.ids[low])}, z = {ps.z[low]:.6g})")
+    return ("; the state is unphysical: " + ", ".join(facts)) if facts else ""
+
+
 class NeutralHydro:
     """SPH sums of the neutral species on a bounded domain."""
 
@@ -140,7 +160,8 @@ class NeutralHydro:
                 i = int(np.argmax(ps.h))
                 raise SmoothingLengthError(
                     f"smoothing length of neutral id {int(ps.ids[i])} at z = {ps.z[i]:.6g} grew to "
-                    f"{ps.h[i]:.4g}, beyond the domain length {self.boundary.length:.4g}")
+                    f"{ps.h[i]:.4g}, beyond the domain length {self.boundary.length:.4g}"
+                    + unphysical_state(ps))
             lay = self.boundary.ghosts(ps.z, width)
             n_ext = lay.n_ext
             z, v, m = lay.extended((ps.z, ps.v, ps.m), (POSITION, VECTOR, SCALAR),
@@ -159,7 +180,7 @@ class NeutralHydro:
             bad = int(np.argmin(ps.h_iter))
             raise SmoothingLengthError(
                 f"h-rho iteration did not converge for particle id {int(ps.ids[bad])} at "
-                f"z = {ps.z[bad]:.6g} within {prm.h_max_iter} iterations")
+                f"z = {ps.z[bad]:.6g} within {prm.h_max_iter} iterations" + unphysical_state(ps))
         self.layout = lay
         self.h_max = h_max
         self._extended_zvm = (z, v, m)
